@@ -1,0 +1,173 @@
+//! The one TOML file that describes the whole system: processes, cores and priorities, camera,
+//! target, vision, controller, robot link, simulator, safety limits and logging.
+//!
+//! Every section rejects unknown keys and validates its values; an error names the dotted key
+//! (`processes.control.priority`) and says what was expected. The configuration of the
+//! simulated system is embedded in the binary ([`DEFAULT_TOML`]) and is what every command uses
+//! when no file is given.
+//!
+//! Each section lives in its own module, owned by the part of the system that reads it.
+
+pub mod camera;
+pub mod control;
+pub mod error;
+pub mod link;
+pub mod logging;
+pub mod pose;
+pub mod processes;
+pub mod safety;
+pub mod scenario;
+pub mod simulator;
+pub mod target;
+pub mod validate;
+pub mod vision;
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+pub use error::{ConfigError, Issue};
+pub use validate::Validate;
+
+/// The embedded configuration of the simulated system (`config/default.toml`).
+pub const DEFAULT_TOML: &str = include_str!("../../../config/default.toml");
+
+/// The whole system, as one TOML file describes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SystemConfig {
+    /// Names and global settings.
+    #[serde(default)]
+    pub system: SystemSection,
+    /// Which processes run, on which cores, at which priorities.
+    #[serde(default)]
+    pub processes: processes::Processes,
+    /// The camera: intrinsics as vision and control are told them, and the frame source.
+    pub camera: camera::CameraSection,
+    /// The dot-grid target.
+    pub target: target::TargetSpec,
+    /// Dot extraction and pose estimation.
+    #[serde(default)]
+    pub vision: vision::VisionSection,
+    /// The control law and the pose chain (desired pose, hand-eye transform).
+    #[serde(default)]
+    pub control: control::ControlSection,
+    /// Limits the control process enforces before anything reaches the arm.
+    #[serde(default)]
+    pub safety: safety::SafetySection,
+    /// The serial ALTER link: port and the (reconstructed) protocol profile.
+    #[serde(default)]
+    pub link: link::LinkSection,
+    /// The simulated VAL II and arm (`valii-sim`).
+    #[serde(default)]
+    pub simulator: simulator::SimulatorSection,
+    /// The object's own motion and the desired-pose program of a run.
+    #[serde(default)]
+    pub scenario: scenario::ScenarioSection,
+    /// Where logs and histograms go.
+    #[serde(default)]
+    pub logging: logging::LoggingSection,
+}
+
+/// Global settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SystemSection {
+    /// Prefix of every iceoryx2 service name (`<prefix>/frames`, `<prefix>/poses`, ...).
+    pub service_prefix: String,
+    /// A human name for this installation, shown in reports.
+    pub name: String,
+}
+
+impl Default for SystemSection {
+    fn default() -> Self {
+        Self { service_prefix: "servo".into(), name: "simulated PUMA 560".into() }
+    }
+}
+
+impl Validate for SystemSection {
+    fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
+        let p = &self.service_prefix;
+        if p.is_empty()
+            || p.len() > 64
+            || !p.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            issues.push(Issue::new(
+                format!("{key}.service_prefix"),
+                format!("expected 1 to 64 characters of [A-Za-z0-9_-], got {p:?}"),
+            ));
+        }
+    }
+}
+
+impl SystemConfig {
+    /// Parses and validates a TOML text; `origin` names it in errors (a path, or "embedded").
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::parse(origin, "", &e, text))?;
+        let cfg: SystemConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+            let key = e.path().to_string();
+            ConfigError::parse(origin, &key, e.inner(), text)
+        })?;
+        let mut issues = Vec::new();
+        cfg.validate("", &mut issues);
+        if issues.is_empty() {
+            Ok(cfg)
+        } else {
+            Err(ConfigError::Invalid { origin: origin.to_string(), issues })
+        }
+    }
+
+    /// Reads, parses and validates a file.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The embedded configuration of the simulated system.
+    pub fn embedded() -> Self {
+        // The embedded text is checked by a unit test and by `servo config check`; a failure
+        // here is a build defect, not an input error.
+        Self::from_toml_str(DEFAULT_TOML, "embedded default")
+            .unwrap_or_else(|e| panic!("embedded default configuration is invalid: {e}"))
+    }
+
+    /// A file when given, the embedded default otherwise.
+    pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
+        match path {
+            Some(p) => Self::from_file(p),
+            None => Ok(Self::embedded()),
+        }
+    }
+
+    /// The resolved configuration as TOML (every default filled in).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot print: {e}\n"))
+    }
+
+    /// The full name of one iceoryx2 service, `<prefix>/<leaf>`.
+    pub fn service_name(&self, leaf: &str) -> String {
+        format!("{}/{}", self.system.service_prefix, leaf)
+    }
+}
+
+impl Validate for SystemConfig {
+    fn validate(&self, _key: &str, issues: &mut Vec<Issue>) {
+        self.system.validate("system", issues);
+        self.processes.validate("processes", issues);
+        self.camera.validate("camera", issues);
+        self.target.validate("target", issues);
+        self.vision.validate("vision", issues);
+        self.control.validate("control", issues);
+        self.safety.validate("safety", issues);
+        self.link.validate("link", issues);
+        self.simulator.validate("simulator", issues);
+        self.scenario.validate("scenario", issues);
+        self.logging.validate("logging", issues);
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,40 @@
+//! `servo`: the operator's command. Each subcommand lives in its own module under `cmd/`; this
+//! file only parses the command line and dispatches.
+
+mod cmd;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Position-based visual servoing of a PUMA 560 through the VAL II ALTER link.
+///
+/// With no robot attached, every command runs against the simulated VAL II and arm (`valii-sim`)
+/// and the synthetic camera, configured by the embedded default configuration.
+#[derive(Debug, Parser)]
+#[command(name = "servo", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print or validate the system configuration.
+    #[command(subcommand)]
+    Config(cmd::config::ConfigCmd),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Config(c) => cmd::config::run(c),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("servo: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
