@@ -26,7 +26,15 @@ pub struct IntrinsicsSpec {
 impl Default for IntrinsicsSpec {
     /// A 640 x 480 camera with an 8 mm lens on a 1/3" sensor, roughly the paper's Pulnix.
     fn default() -> Self {
-        Self { width: 640, height: 480, fx: 800.0, fy: 800.0, cx: 319.5, cy: 239.5, distortion: [0.0; 5] }
+        Self {
+            width: 640,
+            height: 480,
+            fx: 800.0,
+            fy: 800.0,
+            cx: 319.5,
+            cy: 239.5,
+            distortion: [0.0; 5],
+        }
     }
 }
 
@@ -34,13 +42,30 @@ impl Validate for IntrinsicsSpec {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
         for (name, v) in [("width", self.width), ("height", self.height)] {
             if !(16..=16384).contains(&v) {
-                issues.push(Issue::new(format!("{key}.{name}"), format!("expected 16 to 16384 pixels, got {v}")));
+                issues.push(Issue::new(
+                    format!("{key}.{name}"),
+                    format!("expected 16 to 16384 pixels, got {v}"),
+                ));
             }
         }
         positive_f64(issues, &format!("{key}.fx"), self.fx, "pixels");
         positive_f64(issues, &format!("{key}.fy"), self.fy, "pixels");
-        range_f64(issues, &format!("{key}.cx"), self.cx, 0.0, self.width as f64, "pixels");
-        range_f64(issues, &format!("{key}.cy"), self.cy, 0.0, self.height as f64, "pixels");
+        range_f64(
+            issues,
+            &format!("{key}.cx"),
+            self.cx,
+            0.0,
+            self.width as f64,
+            "pixels",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.cy"),
+            self.cy,
+            0.0,
+            self.height as f64,
+            "pixels",
+        );
         finite_all(issues, &format!("{key}.distortion"), &self.distortion);
     }
 }
@@ -99,12 +124,45 @@ impl Default for SyntheticSection {
 
 impl Validate for SyntheticSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        range_f64(issues, &format!("{key}.focal_error"), self.focal_error, -0.5, 0.5, "(relative)");
-        finite_all(issues, &format!("{key}.principal_point_error_px"), &self.principal_point_error_px);
-        self.hand_eye_error.validate(&format!("{key}.hand_eye_error"), issues);
-        range_f64(issues, &format!("{key}.noise_sigma"), self.noise_sigma, 0.0, 64.0, "grey levels");
-        range_f64(issues, &format!("{key}.blur_sigma_px"), self.blur_sigma_px, 0.0, 10.0, "pixels");
-        range_f64(issues, &format!("{key}.vignetting"), self.vignetting, 0.0, 0.9, "(fraction)");
+        range_f64(
+            issues,
+            &format!("{key}.focal_error"),
+            self.focal_error,
+            -0.5,
+            0.5,
+            "(relative)",
+        );
+        finite_all(
+            issues,
+            &format!("{key}.principal_point_error_px"),
+            &self.principal_point_error_px,
+        );
+        self.hand_eye_error
+            .validate(&format!("{key}.hand_eye_error"), issues);
+        range_f64(
+            issues,
+            &format!("{key}.noise_sigma"),
+            self.noise_sigma,
+            0.0,
+            64.0,
+            "grey levels",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.blur_sigma_px"),
+            self.blur_sigma_px,
+            0.0,
+            10.0,
+            "pixels",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.vignetting"),
+            self.vignetting,
+            0.0,
+            0.9,
+            "(fraction)",
+        );
         if self.background_level.abs_diff(self.dot_level) < 20 {
             issues.push(Issue::new(
                 format!("{key}.dot_level"),
@@ -141,10 +199,21 @@ pub struct CameraSection {
 
 impl Validate for CameraSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        self.intrinsics.validate(&format!("{key}.intrinsics"), issues);
-        range_f64(issues, &format!("{key}.frame_rate_hz"), self.frame_rate_hz, 0.1, 2000.0, "frames per second");
+        self.intrinsics
+            .validate(&format!("{key}.intrinsics"), issues);
+        range_f64(
+            issues,
+            &format!("{key}.frame_rate_hz"),
+            self.frame_rate_hz,
+            0.1,
+            2000.0,
+            "frames per second",
+        );
         if matches!(self.source, SourceKind::Video | SourceKind::Images) && self.path.is_none() {
-            issues.push(Issue::new(format!("{key}.path"), "expected a device, file or folder for this source"));
+            issues.push(Issue::new(
+                format!("{key}.path"),
+                "expected a device, file or folder for this source",
+            ));
         }
         self.synthetic.validate(&format!("{key}.synthetic"), issues);
     }

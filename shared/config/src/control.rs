@@ -48,10 +48,16 @@ impl Default for ControlSection {
         Self {
             controller: ControllerKind::Tracking,
             gain: 0.3,
-            poles: ["0.15", "0.36+0.15i", "0.36-0.15i", "0.17+0.175i", "0.17-0.175i"]
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
+            poles: [
+                "0.15",
+                "0.36+0.15i",
+                "0.36-0.15i",
+                "0.17+0.175i",
+                "0.17-0.175i",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
             smith_a: 7.0,
             smith_b: 1.0,
             smith_k: 0.08,
@@ -66,7 +72,13 @@ impl Validate for ControlSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
         range_f64(issues, &format!("{key}.gain"), self.gain, 0.0, 10.0, "");
         positive_f64(issues, &format!("{key}.smith_k"), self.smith_k, "");
-        range_i64(issues, &format!("{key}.vision_ticks"), self.vision_ticks as i64, 1, 1000);
+        range_i64(
+            issues,
+            &format!("{key}.vision_ticks"),
+            self.vision_ticks as i64,
+            1,
+            1000,
+        );
         self.desired.validate(&format!("{key}.desired"), issues);
         self.hand_eye.validate(&format!("{key}.hand_eye"), issues);
         if self.desired.translation_m[2] <= 0.0 {

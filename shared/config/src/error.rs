@@ -13,7 +13,10 @@ pub struct Issue {
 
 impl Issue {
     pub fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
-        Self { key: key.into(), message: message.into() }
+        Self {
+            key: key.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -29,7 +32,13 @@ pub enum ConfigError {
     #[error("{path}: cannot read: {message}")]
     Io { path: String, message: String },
     #[error("{origin}{}: {}{message}", location(*line, *column), key_prefix(key))]
-    Parse { origin: String, key: String, line: Option<usize>, column: Option<usize>, message: String },
+    Parse {
+        origin: String,
+        key: String,
+        line: Option<usize>,
+        column: Option<usize>,
+        message: String,
+    },
     #[error("{origin}: {} invalid value(s):\n{}", issues.len(), list(issues))]
     Invalid { origin: String, issues: Vec<Issue> },
 }
@@ -43,11 +52,19 @@ fn location(line: Option<usize>, column: Option<usize>) -> String {
 }
 
 fn key_prefix(key: &str) -> String {
-    if key.is_empty() || key == "." { String::new() } else { format!("key `{key}`: ") }
+    if key.is_empty() || key == "." {
+        String::new()
+    } else {
+        format!("key `{key}`: ")
+    }
 }
 
 fn list(issues: &[Issue]) -> String {
-    issues.iter().map(|i| format!("  {i}")).collect::<Vec<_>>().join("\n")
+    issues
+        .iter()
+        .map(|i| format!("  {i}"))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 impl ConfigError {
@@ -63,7 +80,13 @@ impl ConfigError {
         };
         // toml's message repeats the source line with carets; keep its first line only.
         let message = e.message().lines().next().unwrap_or("").trim().to_string();
-        ConfigError::Parse { origin: origin.into(), key: key.into(), line, column, message }
+        ConfigError::Parse {
+            origin: origin.into(),
+            key: key.into(),
+            line,
+            column,
+            message,
+        }
     }
 
     /// The keys this error names (empty for I/O errors).

@@ -81,7 +81,10 @@ pub struct SystemSection {
 
 impl Default for SystemSection {
     fn default() -> Self {
-        Self { service_prefix: "servo".into(), name: "simulated PUMA 560".into() }
+        Self {
+            service_prefix: "servo".into(),
+            name: "simulated PUMA 560".into(),
+        }
     }
 }
 
@@ -90,7 +93,9 @@ impl Validate for SystemSection {
         let p = &self.service_prefix;
         if p.is_empty()
             || p.len() > 64
-            || !p.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+            || !p
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
         {
             issues.push(Issue::new(
                 format!("{key}.service_prefix"),
@@ -103,7 +108,8 @@ impl Validate for SystemSection {
 impl SystemConfig {
     /// Parses and validates a TOML text; `origin` names it in errors (a path, or "embedded").
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::parse(origin, "", &e, text))?;
+        let de = toml::Deserializer::parse(text)
+            .map_err(|e| ConfigError::parse(origin, "", &e, text))?;
         let cfg: SystemConfig = serde_path_to_error::deserialize(de).map_err(|e| {
             let key = e.path().to_string();
             ConfigError::parse(origin, &key, e.inner(), text)
@@ -113,7 +119,10 @@ impl SystemConfig {
         if issues.is_empty() {
             Ok(cfg)
         } else {
-            Err(ConfigError::Invalid { origin: origin.to_string(), issues })
+            Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                issues,
+            })
         }
     }
 

@@ -6,7 +6,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Issue, Validate, validate::{positive_f64, range_f64, range_i64}};
+use crate::{
+    Issue, Validate,
+    validate::{positive_f64, range_f64, range_i64},
+};
 
 /// Who keeps the 28 ms clock.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -74,7 +77,9 @@ pub struct AlterProfile {
 impl Default for AlterProfile {
     fn default() -> Self {
         Self {
-            provenance: "reconstructed: the Unimation interface document is not public; see docs/ALTER.md".into(),
+            provenance:
+                "reconstructed: the Unimation interface document is not public; see docs/ALTER.md"
+                    .into(),
             baud: 19200,
             tick_ms: 28.0,
             deadline_margin_ms: 2.0,
@@ -97,10 +102,36 @@ impl Default for AlterProfile {
 
 impl Validate for AlterProfile {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        range_i64(issues, &format!("{key}.baud"), self.baud as i64, 300, 12_000_000);
-        range_f64(issues, &format!("{key}.tick_ms"), self.tick_ms, 0.25, 1000.0, "milliseconds");
-        range_f64(issues, &format!("{key}.deadline_margin_ms"), self.deadline_margin_ms, 0.0, self.tick_ms, "milliseconds");
-        range_i64(issues, &format!("{key}.max_consecutive_misses"), self.max_consecutive_misses as i64, 1, 1000);
+        range_i64(
+            issues,
+            &format!("{key}.baud"),
+            self.baud as i64,
+            300,
+            12_000_000,
+        );
+        range_f64(
+            issues,
+            &format!("{key}.tick_ms"),
+            self.tick_ms,
+            0.25,
+            1000.0,
+            "milliseconds",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.deadline_margin_ms"),
+            self.deadline_margin_ms,
+            0.0,
+            self.tick_ms,
+            "milliseconds",
+        );
+        range_i64(
+            issues,
+            &format!("{key}.max_consecutive_misses"),
+            self.max_consecutive_misses as i64,
+            1,
+            1000,
+        );
         for (name, v) in [
             ("translation_unit_mm", self.translation_unit_mm),
             ("rotation_unit_deg", self.rotation_unit_deg),
@@ -126,14 +157,20 @@ pub struct LinkSection {
 
 impl Default for LinkSection {
     fn default() -> Self {
-        Self { port: "sim".into(), profile: AlterProfile::default() }
+        Self {
+            port: "sim".into(),
+            profile: AlterProfile::default(),
+        }
     }
 }
 
 impl Validate for LinkSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
         if self.port.is_empty() {
-            issues.push(Issue::new(format!("{key}.port"), "expected a serial port path or \"sim\""));
+            issues.push(Issue::new(
+                format!("{key}.port"),
+                "expected a serial port path or \"sim\"",
+            ));
         }
         self.profile.validate(&format!("{key}.profile"), issues);
     }

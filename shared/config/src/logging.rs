@@ -19,15 +19,30 @@ pub struct LoggingSection {
 
 impl Default for LoggingSection {
     fn default() -> Self {
-        Self { out_dir: "out".into(), hlog_interval_s: 1.0, telemetry: true, level: "info".into() }
+        Self {
+            out_dir: "out".into(),
+            hlog_interval_s: 1.0,
+            telemetry: true,
+            level: "info".into(),
+        }
     }
 }
 
 impl Validate for LoggingSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
         if self.out_dir.is_empty() {
-            issues.push(Issue::new(format!("{key}.out_dir"), "expected a folder path"));
+            issues.push(Issue::new(
+                format!("{key}.out_dir"),
+                "expected a folder path",
+            ));
         }
-        range_f64(issues, &format!("{key}.hlog_interval_s"), self.hlog_interval_s, 0.01, 3600.0, "seconds");
+        range_f64(
+            issues,
+            &format!("{key}.hlog_interval_s"),
+            self.hlog_interval_s,
+            0.01,
+            3600.0,
+            "seconds",
+        );
     }
 }

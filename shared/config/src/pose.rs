@@ -17,7 +17,10 @@ pub struct PoseSpec {
 
 impl PoseSpec {
     pub fn new(translation_m: [f64; 3], rotation_deg: [f64; 3]) -> Self {
-        Self { translation_m, rotation_deg }
+        Self {
+            translation_m,
+            rotation_deg,
+        }
     }
 
     pub fn validate(&self, key: &str, issues: &mut Vec<Issue>) {

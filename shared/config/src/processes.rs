@@ -33,13 +33,24 @@ pub struct ProcessSection {
 
 impl Default for ProcessSection {
     fn default() -> Self {
-        Self { enabled: true, cpu: None, priority: None, lock_memory: false, on_refused: OnRefused::Degrade }
+        Self {
+            enabled: true,
+            cpu: None,
+            priority: None,
+            lock_memory: false,
+            on_refused: OnRefused::Degrade,
+        }
     }
 }
 
 impl ProcessSection {
     fn rt(cpu: usize, priority: i32) -> Self {
-        Self { cpu: Some(cpu), priority: Some(priority), lock_memory: true, ..Self::default() }
+        Self {
+            cpu: Some(cpu),
+            priority: Some(priority),
+            lock_memory: true,
+            ..Self::default()
+        }
     }
 }
 
@@ -73,8 +84,14 @@ pub struct Processes {
 impl Default for Processes {
     fn default() -> Self {
         Self {
-            camera: ProcessSection { cpu: Some(0), ..ProcessSection::default() },
-            vision: ProcessSection { cpu: Some(0), ..ProcessSection::default() },
+            camera: ProcessSection {
+                cpu: Some(0),
+                ..ProcessSection::default()
+            },
+            vision: ProcessSection {
+                cpu: Some(0),
+                ..ProcessSection::default()
+            },
             control: ProcessSection::rt(1, 80),
             simulator: ProcessSection::rt(0, 70),
             max_restarts: 50,
@@ -90,7 +107,19 @@ impl Validate for Processes {
         self.vision.validate(&format!("{key}.vision"), issues);
         self.control.validate(&format!("{key}.control"), issues);
         self.simulator.validate(&format!("{key}.simulator"), issues);
-        crate::validate::positive_f64(issues, &format!("{key}.restart_window_s"), self.restart_window_s, "seconds");
-        crate::validate::range_f64(issues, &format!("{key}.restart_backoff_s"), self.restart_backoff_s, 0.0, 60.0, "seconds");
+        crate::validate::positive_f64(
+            issues,
+            &format!("{key}.restart_window_s"),
+            self.restart_window_s,
+            "seconds",
+        );
+        crate::validate::range_f64(
+            issues,
+            &format!("{key}.restart_backoff_s"),
+            self.restart_backoff_s,
+            0.0,
+            60.0,
+            "seconds",
+        );
     }
 }

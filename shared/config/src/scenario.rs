@@ -15,12 +15,21 @@ pub enum ObjectMotion {
     /// Does not move.
     Still,
     /// Jumps to each offset at its time.
-    Steps { times_s: Vec<f64>, offsets: Vec<PoseSpec> },
+    Steps {
+        times_s: Vec<f64>,
+        offsets: Vec<PoseSpec>,
+    },
     /// Moves at a constant velocity.
-    ConstantVelocity { velocity_m_s: [f64; 3], angular_velocity_deg_s: [f64; 3] },
+    ConstantVelocity {
+        velocity_m_s: [f64; 3],
+        angular_velocity_deg_s: [f64; 3],
+    },
     /// A smooth path: per-axis sines, amplitude and period (translation in metres, rotation
     /// in degrees); changes direction every half period.
-    Sine { amplitude: PoseSpec, period_s: [f64; 6] },
+    Sine {
+        amplitude: PoseSpec,
+        period_s: [f64; 6],
+    },
 }
 
 /// A step of the desired pose at a time.
@@ -60,13 +69,34 @@ impl Default for ScenarioSection {
 
 impl Validate for ScenarioSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        positive_f64(issues, &format!("{key}.duration_s"), self.duration_s, "seconds");
-        self.object_start.validate(&format!("{key}.object_start"), issues);
+        positive_f64(
+            issues,
+            &format!("{key}.duration_s"),
+            self.duration_s,
+            "seconds",
+        );
+        self.object_start
+            .validate(&format!("{key}.object_start"), issues);
         for (i, s) in self.desired_steps.iter().enumerate() {
-            range_f64(issues, &format!("{key}.desired_steps[{i}].at_s"), s.at_s, 0.0, 1e6, "seconds");
-            s.offset.validate(&format!("{key}.desired_steps[{i}].offset"), issues);
+            range_f64(
+                issues,
+                &format!("{key}.desired_steps[{i}].at_s"),
+                s.at_s,
+                0.0,
+                1e6,
+                "seconds",
+            );
+            s.offset
+                .validate(&format!("{key}.desired_steps[{i}].offset"), issues);
         }
-        range_f64(issues, &format!("{key}.motion_start_s"), self.motion_start_s, 0.0, 1e6, "seconds");
+        range_f64(
+            issues,
+            &format!("{key}.motion_start_s"),
+            self.motion_start_s,
+            0.0,
+            1e6,
+            "seconds",
+        );
         let m = format!("{key}.motion");
         match &self.motion {
             ObjectMotion::Still => {}
@@ -74,16 +104,30 @@ impl Validate for ScenarioSection {
                 if times_s.len() != offsets.len() {
                     issues.push(Issue::new(
                         format!("{m}.offsets"),
-                        format!("expected one offset per time ({}), got {}", times_s.len(), offsets.len()),
+                        format!(
+                            "expected one offset per time ({}), got {}",
+                            times_s.len(),
+                            offsets.len()
+                        ),
                     ));
                 }
                 finite_all(issues, &format!("{m}.times_s"), times_s);
             }
-            ObjectMotion::ConstantVelocity { velocity_m_s, angular_velocity_deg_s } => {
+            ObjectMotion::ConstantVelocity {
+                velocity_m_s,
+                angular_velocity_deg_s,
+            } => {
                 finite_all(issues, &format!("{m}.velocity_m_s"), velocity_m_s);
-                finite_all(issues, &format!("{m}.angular_velocity_deg_s"), angular_velocity_deg_s);
+                finite_all(
+                    issues,
+                    &format!("{m}.angular_velocity_deg_s"),
+                    angular_velocity_deg_s,
+                );
             }
-            ObjectMotion::Sine { amplitude, period_s } => {
+            ObjectMotion::Sine {
+                amplitude,
+                period_s,
+            } => {
                 amplitude.validate(&format!("{m}.amplitude"), issues);
                 for (i, p) in period_s.iter().enumerate() {
                     positive_f64(issues, &format!("{m}.period_s[{i}]"), *p, "seconds");

@@ -28,9 +28,30 @@ pub struct FaultSection {
 
 impl Validate for FaultSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        range_f64(issues, &format!("{key}.corrupt_byte_probability"), self.corrupt_byte_probability, 0.0, 1.0, "");
-        range_f64(issues, &format!("{key}.drop_byte_probability"), self.drop_byte_probability, 0.0, 1.0, "");
-        range_f64(issues, &format!("{key}.delay_ms"), self.delay_ms, 0.0, 10_000.0, "milliseconds");
+        range_f64(
+            issues,
+            &format!("{key}.corrupt_byte_probability"),
+            self.corrupt_byte_probability,
+            0.0,
+            1.0,
+            "",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.drop_byte_probability"),
+            self.drop_byte_probability,
+            0.0,
+            1.0,
+            "",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.delay_ms"),
+            self.delay_ms,
+            0.0,
+            10_000.0,
+            "milliseconds",
+        );
     }
 }
 
@@ -65,10 +86,28 @@ impl Default for SimulatorSection {
 
 impl Validate for SimulatorSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        finite_all(issues, &format!("{key}.start_joints_deg"), &self.start_joints_deg);
+        finite_all(
+            issues,
+            &format!("{key}.start_joints_deg"),
+            &self.start_joints_deg,
+        );
         finite_all(issues, &format!("{key}.move_m"), &self.move_m);
-        range_f64(issues, &format!("{key}.move_duration_s"), self.move_duration_s, 0.01, 1e6, "seconds");
-        range_f64(issues, &format!("{key}.arm_step_ms"), self.arm_step_ms, 0.01, 1.0, "milliseconds");
+        range_f64(
+            issues,
+            &format!("{key}.move_duration_s"),
+            self.move_duration_s,
+            0.01,
+            1e6,
+            "seconds",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.arm_step_ms"),
+            self.arm_step_ms,
+            0.01,
+            1.0,
+            "milliseconds",
+        );
         self.faults.validate(&format!("{key}.faults"), issues);
     }
 }

@@ -33,21 +33,30 @@ pub struct TargetSpec {
 impl Default for TargetSpec {
     /// The paper's target: 5 x 5 black dots.
     fn default() -> Self {
-        Self { rows: 5, cols: 5, spacing_m: 0.04, dot_diameter_m: 0.02, polarity: Polarity::Dark }
+        Self {
+            rows: 5,
+            cols: 5,
+            spacing_m: 0.04,
+            dot_diameter_m: 0.02,
+            polarity: Polarity::Dark,
+        }
     }
 }
 
 impl TargetSpec {
     /// Reads and validates a target file.
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ConfigError::Io { path: path.display().to_string(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
     /// Parses and validates a target file's text.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let de = toml::Deserializer::parse(text).map_err(|e| ConfigError::parse(origin, "", &e, text))?;
+        let de = toml::Deserializer::parse(text)
+            .map_err(|e| ConfigError::parse(origin, "", &e, text))?;
         let t: TargetSpec = serde_path_to_error::deserialize(de)
             .map_err(|e| ConfigError::parse(origin, &e.path().to_string(), e.inner(), text))?;
         let mut issues = Vec::new();
@@ -55,7 +64,14 @@ impl TargetSpec {
         for i in &mut issues {
             i.key = i.key.trim_start_matches('.').to_string();
         }
-        if issues.is_empty() { Ok(t) } else { Err(ConfigError::Invalid { origin: origin.into(), issues }) }
+        if issues.is_empty() {
+            Ok(t)
+        } else {
+            Err(ConfigError::Invalid {
+                origin: origin.into(),
+                issues,
+            })
+        }
     }
 
     /// Number of dots.
@@ -75,14 +91,30 @@ impl Validate for TargetSpec {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
         for (name, v) in [("rows", self.rows), ("cols", self.cols)] {
             if !(2..=64).contains(&v) {
-                issues.push(Issue::new(format!("{key}.{name}"), format!("expected 2 to 64 dots, got {v}")));
+                issues.push(Issue::new(
+                    format!("{key}.{name}"),
+                    format!("expected 2 to 64 dots, got {v}"),
+                ));
             }
         }
         if self.rows * self.cols < 4 {
-            issues.push(Issue::new(format!("{key}.rows"), "expected at least 4 dots in all"));
+            issues.push(Issue::new(
+                format!("{key}.rows"),
+                "expected at least 4 dots in all",
+            ));
         }
-        positive_f64(issues, &format!("{key}.spacing_m"), self.spacing_m, "metres");
-        positive_f64(issues, &format!("{key}.dot_diameter_m"), self.dot_diameter_m, "metres");
+        positive_f64(
+            issues,
+            &format!("{key}.spacing_m"),
+            self.spacing_m,
+            "metres",
+        );
+        positive_f64(
+            issues,
+            &format!("{key}.dot_diameter_m"),
+            self.dot_diameter_m,
+            "metres",
+        );
         if self.dot_diameter_m >= self.spacing_m {
             issues.push(Issue::new(
                 format!("{key}.dot_diameter_m"),

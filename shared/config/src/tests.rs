@@ -8,22 +8,31 @@ fn embedded_default_is_valid_and_round_trips() {
     assert_eq!(cfg.target.rows, 5);
     assert_eq!(cfg.link.profile.baud, 19200);
     assert!(cfg.link.profile.provenance.contains("reconstructed"));
-    let again = SystemConfig::from_toml_str(&cfg.to_toml(), "printed").expect("printed config is valid");
+    let again =
+        SystemConfig::from_toml_str(&cfg.to_toml(), "printed").expect("printed config is valid");
     assert_eq!(cfg, again);
 }
 
 fn replace(from: &str, to: &str) -> String {
-    assert!(DEFAULT_TOML.contains(from), "test fixture: {from:?} not in the default");
+    assert!(
+        DEFAULT_TOML.contains(from),
+        "test fixture: {from:?} not in the default"
+    );
     DEFAULT_TOML.replacen(from, to, 1)
 }
 
 fn keys_of(text: &str) -> Vec<String> {
-    SystemConfig::from_toml_str(text, "test").expect_err("must be rejected").keys()
+    SystemConfig::from_toml_str(text, "test")
+        .expect_err("must be rejected")
+        .keys()
 }
 
 #[test]
 fn unknown_key_is_named() {
-    let text = replace("[processes.control]\n", "[processes.control]\npriorty = 80\n");
+    let text = replace(
+        "[processes.control]\n",
+        "[processes.control]\npriorty = 80\n",
+    );
     let err = SystemConfig::from_toml_str(&text, "broken.toml").unwrap_err();
     let msg = err.to_string();
     assert!(msg.contains("broken.toml"), "{msg}");
@@ -38,7 +47,10 @@ fn bad_type_is_named_with_line() {
     assert_eq!(err.keys(), vec!["link.profile.baud".to_string()]);
     match err {
         ConfigError::Parse { line: Some(l), .. } => {
-            assert_eq!(text.lines().nth(l - 1).map(|s| s.trim()), Some("baud = \"fast\""))
+            assert_eq!(
+                text.lines().nth(l - 1).map(|s| s.trim()),
+                Some("baud = \"fast\"")
+            )
         }
         other => panic!("expected a parse error with a line, got {other:?}"),
     }
@@ -46,16 +58,35 @@ fn bad_type_is_named_with_line() {
 
 #[test]
 fn out_of_range_values_are_named() {
-    assert_eq!(keys_of(&replace("priority = 80", "priority = 120")), vec!["processes.control.priority"]);
-    assert_eq!(keys_of(&replace("fx = 800.0", "fx = -1.0")), vec!["camera.intrinsics.fx"]);
-    assert_eq!(keys_of(&replace("dot_diameter_m = 0.02", "dot_diameter_m = 0.05")), vec!["target.dot_diameter_m"]);
-    assert_eq!(keys_of(&replace("max_step_mm = 2.0", "max_step_mm = 0.0")), vec!["safety.max_step_mm"]);
-    assert_eq!(keys_of(&replace("frame_rate_hz = 100.0", "frame_rate_hz = 0.0")), vec!["camera.frame_rate_hz"]);
+    assert_eq!(
+        keys_of(&replace("priority = 80", "priority = 120")),
+        vec!["processes.control.priority"]
+    );
+    assert_eq!(
+        keys_of(&replace("fx = 800.0", "fx = -1.0")),
+        vec!["camera.intrinsics.fx"]
+    );
+    assert_eq!(
+        keys_of(&replace("dot_diameter_m = 0.02", "dot_diameter_m = 0.05")),
+        vec!["target.dot_diameter_m"]
+    );
+    assert_eq!(
+        keys_of(&replace("max_step_mm = 2.0", "max_step_mm = 0.0")),
+        vec!["safety.max_step_mm"]
+    );
+    assert_eq!(
+        keys_of(&replace("frame_rate_hz = 100.0", "frame_rate_hz = 0.0")),
+        vec!["camera.frame_rate_hz"]
+    );
 }
 
 #[test]
 fn bad_enum_value_is_named() {
-    let err = SystemConfig::from_toml_str(&replace("controller = \"tracking\"", "controller = \"pid\""), "t").unwrap_err();
+    let err = SystemConfig::from_toml_str(
+        &replace("controller = \"tracking\"", "controller = \"pid\""),
+        "t",
+    )
+    .unwrap_err();
     assert_eq!(err.keys(), vec!["control.controller".to_string()]);
     assert!(err.to_string().contains("pid"), "{err}");
 }
@@ -64,8 +95,14 @@ fn bad_enum_value_is_named() {
 fn several_invalid_values_are_all_reported() {
     let text = replace("priority = 80", "priority = 0").replacen("fy = 800.0", "fy = 0.0", 1);
     let keys = keys_of(&text);
-    assert!(keys.contains(&"processes.control.priority".to_string()), "{keys:?}");
-    assert!(keys.contains(&"camera.intrinsics.fy".to_string()), "{keys:?}");
+    assert!(
+        keys.contains(&"processes.control.priority".to_string()),
+        "{keys:?}"
+    );
+    assert!(
+        keys.contains(&"camera.intrinsics.fy".to_string()),
+        "{keys:?}"
+    );
 }
 
 #[test]
@@ -77,11 +114,17 @@ fn target_file_parses_and_rejects() {
     .unwrap();
     assert_eq!(t.dot_count(), 36);
     assert_eq!(t.dot_position(0, 0), [-0.075, -0.075, 0.0]);
-    let err = target::TargetSpec::from_toml_str("rows = 1\ncols = 5\nspacing_m = 0.04\ndot_diameter_m = 0.02\npolarity = \"dark\"\n", "t.toml")
-        .unwrap_err();
+    let err = target::TargetSpec::from_toml_str(
+        "rows = 1\ncols = 5\nspacing_m = 0.04\ndot_diameter_m = 0.02\npolarity = \"dark\"\n",
+        "t.toml",
+    )
+    .unwrap_err();
     assert_eq!(err.keys(), vec!["rows".to_string()]);
-    let err = target::TargetSpec::from_toml_str("rows = 5\ncols = 5\nspacing_m = 0.04\ndot_diameter_m = 0.02\npolarity = \"grey\"\n", "t.toml")
-        .unwrap_err();
+    let err = target::TargetSpec::from_toml_str(
+        "rows = 5\ncols = 5\nspacing_m = 0.04\ndot_diameter_m = 0.02\npolarity = \"grey\"\n",
+        "t.toml",
+    )
+    .unwrap_err();
     assert_eq!(err.keys(), vec!["polarity".to_string()]);
 }
 

@@ -29,12 +29,23 @@ pub struct VisionSection {
 
 impl Default for VisionSection {
     fn default() -> Self {
-        Self { estimator: EstimatorKind::Default, heuring_murray_iterations: 4, tracking: true, correct_centroid_bias: true }
+        Self {
+            estimator: EstimatorKind::Default,
+            heuring_murray_iterations: 4,
+            tracking: true,
+            correct_centroid_bias: true,
+        }
     }
 }
 
 impl Validate for VisionSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        range_i64(issues, &format!("{key}.heuring_murray_iterations"), self.heuring_murray_iterations as i64, 1, 100);
+        range_i64(
+            issues,
+            &format!("{key}.heuring_murray_iterations"),
+            self.heuring_murray_iterations as i64,
+            1,
+            100,
+        );
     }
 }

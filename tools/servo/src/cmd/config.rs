@@ -24,7 +24,10 @@ pub fn run(cmd: ConfigCmd) -> anyhow::Result<ExitCode> {
         }
         ConfigCmd::Check { file } => match SystemConfig::from_file(&file) {
             Ok(cfg) => {
-                println!("# {}: valid; the resolved configuration, every default filled in:", file.display());
+                println!(
+                    "# {}: valid; the resolved configuration, every default filled in:",
+                    file.display()
+                );
                 print!("{}", cfg.to_toml());
                 Ok(ExitCode::SUCCESS)
             }
