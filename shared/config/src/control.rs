@@ -1,5 +1,5 @@
 //! The control law of the control process and the pose chain it works on: the desired relative
-//! pose, the hand-eye transform it is told, the vision period.
+//! pose, the hand-eye transform it is told, the vision period, and our tracking controller.
 
 use serde::{Deserialize, Serialize};
 
@@ -41,6 +41,92 @@ pub struct ControlSection {
     pub desired: PoseSpec,
     /// The hand-eye transform the controller is told, G_H_C (camera in the gripper frame).
     pub hand_eye: PoseSpec,
+    /// Time to ramp the correction down on hold and back up on resume, seconds.
+    pub hold_ramp_s: f64,
+    /// Our tracking controller (target-motion estimation, feedforward, delay prediction).
+    pub tracking: TrackingSection,
+}
+
+/// Parameters of the tracking controller: a constant-velocity Kalman filter per world coordinate
+/// of the object's pose, its velocity fed forward, the pose predicted across the loop's delay,
+/// and a proportional feedback on what is left.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackingSection {
+    /// Standard deviation of a pose sample's translation, metres (measurement noise R).
+    pub meas_sigma_m: f64,
+    /// Standard deviation of a pose sample's rotation, degrees.
+    pub meas_sigma_deg: f64,
+    /// The object's acceleration as white noise (process noise Q), m/s^2.
+    pub accel_sigma_m_s2: f64,
+    /// The object's angular acceleration as white noise, deg/s^2.
+    pub accel_sigma_deg_s2: f64,
+    /// An innovation larger than this many standard deviations is a jump: the filter takes the
+    /// measured position and keeps its velocity.
+    pub jump_sigmas: f64,
+    /// Fraction of the remaining error corrected per 28 ms tick (0 < a <= 1).
+    pub feedback_per_tick: f64,
+    /// Corrections sent but not yet visible in the robot's reported pose, ticks.
+    pub pending_ticks: u32,
+    /// Lag of the arm behind a landed increment (tau1 + tau2 of G_arm), seconds.
+    pub arm_lag_s: f64,
+}
+
+impl Default for TrackingSection {
+    fn default() -> Self {
+        Self {
+            meas_sigma_m: 0.0003,
+            meas_sigma_deg: 0.05,
+            accel_sigma_m_s2: 0.5,
+            accel_sigma_deg_s2: 20.0,
+            jump_sigmas: 8.0,
+            feedback_per_tick: 0.3,
+            pending_ticks: 1,
+            arm_lag_s: 0.008,
+        }
+    }
+}
+
+impl Validate for TrackingSection {
+    fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
+        positive_f64(issues, &format!("{key}.meas_sigma_m"), self.meas_sigma_m, "metres");
+        positive_f64(issues, &format!("{key}.meas_sigma_deg"), self.meas_sigma_deg, "degrees");
+        positive_f64(issues, &format!("{key}.accel_sigma_m_s2"), self.accel_sigma_m_s2, "m/s^2");
+        positive_f64(issues, &format!("{key}.accel_sigma_deg_s2"), self.accel_sigma_deg_s2, "deg/s^2");
+        range_f64(issues, &format!("{key}.jump_sigmas"), self.jump_sigmas, 1.0, 1e6, "");
+        range_f64(issues, &format!("{key}.feedback_per_tick"), self.feedback_per_tick, 1e-6, 1.0, "");
+        range_i64(issues, &format!("{key}.pending_ticks"), self.pending_ticks as i64, 0, 8);
+        range_f64(issues, &format!("{key}.arm_lag_s"), self.arm_lag_s, 0.0, 1.0, "seconds");
+    }
+}
+
+/// Parses a pole written as "re", "re+imi", "re-imi", "imi" (also with `j`, spaces allowed).
+pub fn parse_complex(text: &str) -> Result<(f64, f64), String> {
+    let s: String = text.chars().filter(|c| !c.is_whitespace()).collect();
+    let bad = || format!("expected a complex number such as 0.36+0.15i, got {text:?}");
+    if s.is_empty() {
+        return Err(bad());
+    }
+    let Some(body) = s.strip_suffix('i').or_else(|| s.strip_suffix('j')) else {
+        return s.parse::<f64>().map(|re| (re, 0.0)).map_err(|_| bad());
+    };
+    // Split at the last sign that is not the first character nor follows an exponent marker.
+    let bytes = body.as_bytes();
+    let split = (1..bytes.len())
+        .rev()
+        .find(|&i| (bytes[i] == b'+' || bytes[i] == b'-') && !matches!(bytes[i - 1], b'e' | b'E'));
+    let (re, im) = match split {
+        Some(i) => (&body[..i], &body[i..]),
+        None => ("0", body),
+    };
+    let im = match im {
+        "" | "+" => "1",
+        "-" => "-1",
+        other => other,
+    };
+    let re: f64 = re.parse().map_err(|_| bad())?;
+    let im: f64 = im.parse().map_err(|_| bad())?;
+    if re.is_finite() && im.is_finite() { Ok((re, im)) } else { Err(bad()) }
 }
 
 impl Default for ControlSection {
@@ -64,6 +150,8 @@ impl Default for ControlSection {
             vision_ticks: 8,
             desired: PoseSpec::new([0.0, 0.0, 0.6], [0.0, 0.0, 0.0]),
             hand_eye: PoseSpec::new([0.0, 0.0, 0.05], [0.0, 0.0, 0.0]),
+            hold_ramp_s: 0.2,
+            tracking: TrackingSection::default(),
         }
     }
 }
@@ -81,11 +169,40 @@ impl Validate for ControlSection {
         );
         self.desired.validate(&format!("{key}.desired"), issues);
         self.hand_eye.validate(&format!("{key}.hand_eye"), issues);
+        range_f64(issues, &format!("{key}.hold_ramp_s"), self.hold_ramp_s, 0.0, 10.0, "seconds");
+        self.tracking.validate(&format!("{key}.tracking"), issues);
+        for (i, p) in self.poles.iter().enumerate() {
+            match parse_complex(p) {
+                Ok((re, im)) if re.hypot(im) >= 1.0 => issues.push(Issue::new(
+                    format!("{key}.poles[{i}]"),
+                    format!("expected a stable pole (|p| < 1), got {p:?}"),
+                )),
+                Ok(_) => {}
+                Err(e) => issues.push(Issue::new(format!("{key}.poles[{i}]"), e)),
+            }
+        }
         if self.desired.translation_m[2] <= 0.0 {
             issues.push(Issue::new(
                 format!("{key}.desired.translation_m"),
                 "expected the object in front of the camera (z > 0)",
             ));
         }
+    }
+}
+
+#[cfg(test)]
+mod control_tests {
+    use super::parse_complex;
+
+    #[test]
+    fn complex_numbers_parse() {
+        assert_eq!(parse_complex("0.15"), Ok((0.15, 0.0)));
+        assert_eq!(parse_complex(" 0.36 + 0.15i"), Ok((0.36, 0.15)));
+        assert_eq!(parse_complex("0.17-0.175i"), Ok((0.17, -0.175)));
+        assert_eq!(parse_complex("-0.5j"), Ok((0.0, -0.5)));
+        assert_eq!(parse_complex("1e-3+2e-3i"), Ok((1e-3, 2e-3)));
+        assert!(parse_complex("abc").is_err());
+        assert!(parse_complex("").is_err());
+        assert!(parse_complex("0.1+xi").is_err());
     }
 }
