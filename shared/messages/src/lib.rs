@@ -1,1 +1,208 @@
-//! Placeholder while the crate is written.
+//! The payloads that cross process boundaries through iceoryx2 shared memory, and the functions
+//! every process uses to open their services (so that all of them agree on the settings).
+//!
+//! Every payload is `#[repr(C)]`, fixed size, holds no pointer and no heap data, derives
+//! `ZeroCopySend`, and carries its version in its type name (`PoseSampleV1`): a process built
+//! against another layout fails to open the service instead of misreading it. Times are
+//! CLOCK_MONOTONIC nanoseconds, the same clock in every process of the machine.
+//!
+//! Nothing here allocates once a port exists; the payload types may be used in the control loop.
+
+pub mod ipc;
+pub mod shm;
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// A rigid transform as it crosses a process boundary: translation in metres and rotation as an
+/// axis-angle vector in radians (OpenCV's `tvec` and `rvec`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("servo::PoseV1")]
+pub struct PoseV1 {
+    pub translation: [f64; 3],
+    pub rotation: [f64; 3],
+}
+
+/// Pixel formats of a frame.
+pub mod pixel_format {
+    /// 8-bit grey, one byte per pixel.
+    pub const GRAY8: u32 = 1;
+}
+
+/// Which lines of the sensor a frame holds.
+pub mod field {
+    /// Every line.
+    pub const FULL: u32 = 0;
+    /// The even lines of an interlaced frame (0, 2, 4, ...).
+    pub const EVEN: u32 = 1;
+    /// The odd lines.
+    pub const ODD: u32 = 2;
+}
+
+/// The user header of a frame sample; the payload is the image itself, `stride * height` bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("servo::FrameHeaderV1")]
+pub struct FrameHeaderV1 {
+    /// Frame number of the camera process, from 0; restarts with the process.
+    pub sequence: u64,
+    /// Exposure time (middle of exposure), CLOCK_MONOTONIC ns.
+    pub capture_ns: u64,
+    /// When the sample was sent, CLOCK_MONOTONIC ns.
+    pub publish_ns: u64,
+    pub width: u32,
+    pub height: u32,
+    /// Bytes from one line to the next.
+    pub stride: u32,
+    /// One of [`pixel_format`].
+    pub pixel_format: u32,
+    /// One of [`field`]: a field holds every other line of the sensor, so the image has half the
+    /// sensor's lines and the camera model's vertical scale is halved.
+    pub field: u32,
+    /// The camera process's identity (its pid), so that a restart is visible.
+    pub source_id: u32,
+}
+
+/// Why a frame gave no pose. Numbered for the wire; 0 is a good pose.
+pub mod pose_status {
+    pub const OK: u32 = 0;
+    pub const TOO_FEW_DOTS: u32 = 1;
+    pub const AMBIGUOUS_GRID: u32 = 2;
+    pub const CUT_BY_BORDER: u32 = 3;
+    pub const ESTIMATION_FAILED: u32 = 4;
+    pub const BAD_FRAME: u32 = 5;
+    pub const OTHER: u32 = 255;
+
+    /// A short name of a status code.
+    pub fn name(status: u32) -> &'static str {
+        match status {
+            OK => "ok",
+            TOO_FEW_DOTS => "too few dots",
+            AMBIGUOUS_GRID => "ambiguous grid",
+            CUT_BY_BORDER => "target cut by the image border",
+            ESTIMATION_FAILED => "pose estimation failed",
+            BAD_FRAME => "bad frame",
+            _ => "other",
+        }
+    }
+}
+
+/// Estimators, numbered for the wire.
+pub mod estimator_id {
+    pub const NONE: u32 = 0;
+    pub const TSAI: u32 = 1;
+    pub const HEURING_MURRAY: u32 = 2;
+    pub const IPPE: u32 = 3;
+    pub const DEFAULT: u32 = 4;
+}
+
+/// One pose estimate (or one rejected frame) from the vision process.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("servo::PoseSampleV1")]
+pub struct PoseSampleV1 {
+    /// Sample number of the vision process, from 0; restarts with the process.
+    pub sequence: u64,
+    /// The frame it was computed from.
+    pub frame_sequence: u64,
+    /// The frame's capture time, CLOCK_MONOTONIC ns.
+    pub capture_ns: u64,
+    /// When the frame was published by the camera.
+    pub frame_publish_ns: u64,
+    /// When the vision process received the frame.
+    pub frame_receive_ns: u64,
+    /// When this sample was published.
+    pub publish_ns: u64,
+    /// The object in the camera frame, `C_H_O` (X_cam = R X_obj + t). Meaningless unless
+    /// `status` is [`pose_status::OK`].
+    pub c_h_o: PoseV1,
+    /// One of [`estimator_id`].
+    pub estimator: u32,
+    /// Dots used by the estimate.
+    pub dots_used: u32,
+    /// Reprojection RMS, pixels.
+    pub reprojection_rms_px: f64,
+    /// One of [`pose_status`].
+    pub status: u32,
+    /// The vision process's pid.
+    pub source_id: u32,
+}
+
+impl PoseSampleV1 {
+    pub fn is_ok(&self) -> bool {
+        self.status == pose_status::OK
+    }
+}
+
+/// The simulated arm's state, once a tick (published by `valii-sim`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("servo::RobotStateV1")]
+pub struct RobotStateV1 {
+    /// Trajectory cycle number.
+    pub tick: u64,
+    /// Time of the state, CLOCK_MONOTONIC ns.
+    pub time_ns: u64,
+    /// The commanded set point, `W_H_G` (nominal path plus corrections).
+    pub commanded: PoseV1,
+    /// The arm's measured gripper pose, `W_H_G`, after the arm's dynamics.
+    pub measured: PoseV1,
+    /// 1 while ALTER is on.
+    pub alter_on: u32,
+    /// Consecutive missed replies.
+    pub consecutive_misses: u32,
+}
+
+/// The synthetic camera's ground truth for a frame, for scoring only (never used by control).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("servo::TruthV1")]
+pub struct TruthV1 {
+    pub frame_sequence: u64,
+    pub capture_ns: u64,
+    /// The true object in the true camera frame.
+    pub c_h_o: PoseV1,
+    /// The true object in the world.
+    pub w_h_o: PoseV1,
+    /// The true gripper pose the frame was rendered from.
+    pub w_h_g: PoseV1,
+}
+
+/// Flags of [`ControlTelemetryV1::flags`].
+pub mod telemetry_flags {
+    /// A fresh pose was used this tick.
+    pub const NEW_POSE: u32 = 1;
+    /// Holding: no fresh pose within the timeout.
+    pub const HOLDING: u32 = 2;
+    /// The correction was clipped by a safety limit.
+    pub const CLIPPED: u32 = 4;
+    /// A pose was rejected by the outlier gate.
+    pub const OUTLIER: u32 = 8;
+    /// The reply missed its deadline.
+    pub const LATE: u32 = 16;
+}
+
+/// What the control process did in one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("servo::ControlTelemetryV1")]
+pub struct ControlTelemetryV1 {
+    pub tick: u64,
+    /// When the request was fully received, CLOCK_MONOTONIC ns.
+    pub request_ns: u64,
+    /// When the reply was written.
+    pub reply_ns: u64,
+    /// Capture time of the pose used (0 when none yet).
+    pub pose_capture_ns: u64,
+    /// Pose error of the last sample: translation (m) and rotation vector (rad), camera frame
+    /// relative to the desired pose.
+    pub error: [f64; 6],
+    /// The correction sent this tick: translation (m) and rotation vector (rad), world axes.
+    pub correction: [f64; 6],
+    /// The control process's model of the gripper pose `W_H_G`.
+    pub w_h_g: PoseV1,
+    /// [`telemetry_flags`].
+    pub flags: u32,
+    /// Pose samples used so far.
+    pub poses_used: u32,
+}

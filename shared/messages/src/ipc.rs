@@ -1,0 +1,255 @@
+//! The iceoryx2 services between the processes, opened the same way by every process.
+//!
+//! | service (`<prefix>/...`) | payload | publisher | subscribers |
+//! |---|---|---|---|
+//! | `frames` | `[u8]` image, user header [`FrameHeaderV1`] | camera | vision |
+//! | `poses` | [`PoseSampleV1`] | vision | control, recorder |
+//! | `robot_state` | [`RobotStateV1`] | valii-sim | camera (synthetic), recorder |
+//! | `telemetry` | [`ControlTelemetryV1`] | control | recorder, `servo status` |
+//! | `truth` | [`TruthV1`] | camera (synthetic) | recorder (scoring) |
+//!
+//! Each publish-subscribe service has an event service of the same name: the publisher notifies
+//! after each send, so subscribers wait on a listener instead of polling.
+//!
+//! Every service allows one publisher more than the system runs, so that a restarted process
+//! finds a slot while its dead predecessor is being cleaned up. Subscribers see only the newest
+//! samples (small buffers with safe overflow): a slow reader skips, it never queues stale data.
+//!
+//! Opening a service allocates; do it at start-up, never in the control loop.
+
+use core::fmt::Debug;
+
+use iceoryx2::{
+    port::{listener::Listener, notifier::Notifier},
+    prelude::*,
+    service::port_factory::{event, publish_subscribe},
+};
+
+use crate::{ControlTelemetryV1, FrameHeaderV1, PoseSampleV1, RobotStateV1, TruthV1};
+
+/// The leaf names of the services.
+pub mod names {
+    pub const FRAMES: &str = "frames";
+    pub const POSES: &str = "poses";
+    pub const ROBOT_STATE: &str = "robot_state";
+    pub const TELEMETRY: &str = "telemetry";
+    pub const TRUTH: &str = "truth";
+}
+
+/// A service could not be opened or a port created.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("iceoryx2 service {service:?}: {what}: {message}")]
+pub struct IpcError {
+    pub service: String,
+    pub what: &'static str,
+    pub message: String,
+}
+
+impl IpcError {
+    pub fn new(service: &str, what: &'static str, e: impl Debug) -> Self {
+        Self { service: service.to_string(), what, message: format!("{e:?}") }
+    }
+}
+
+/// The full name of a service.
+pub fn service_name(prefix: &str, leaf: &str) -> String {
+    format!("{prefix}/{leaf}")
+}
+
+fn name(full: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(full).map_err(|e| IpcError::new(full, "invalid service name", e))
+}
+
+/// Creates a node for this process (which also cleans up what dead nodes left behind).
+pub fn node(process_name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    let n = NodeName::new(process_name).map_err(|e| IpcError::new(process_name, "invalid node name", e))?;
+    NodeBuilder::new()
+        .name(&n)
+        // Signals are the processes' own business (they flush logs on SIGTERM).
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| IpcError::new(process_name, "cannot create node", e))
+}
+
+/// Maximum nodes attached to one service (processes plus tools looking in).
+const MAX_NODES: usize = 16;
+
+/// The frame service. `max_frame_bytes` only matters to the publisher (its first loan size).
+pub fn frames(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, [u8], FrameHeaderV1>, IpcError> {
+    let full = service_name(prefix, names::FRAMES);
+    node.service_builder(&name(&full)?)
+        .publish_subscribe::<[u8]>()
+        .user_header::<FrameHeaderV1>()
+        .max_publishers(2)
+        .max_subscribers(4)
+        .max_nodes(MAX_NODES)
+        .history_size(0)
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(2)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| IpcError::new(&full, "cannot open or create", e))
+}
+
+fn fixed<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+    leaf: &str,
+    buffer: usize,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
+    let full = service_name(prefix, leaf);
+    node.service_builder(&name(&full)?)
+        .publish_subscribe::<T>()
+        .max_publishers(2)
+        .max_subscribers(8)
+        .max_nodes(MAX_NODES)
+        .history_size(1)
+        .subscriber_max_buffer_size(buffer)
+        .subscriber_max_borrowed_samples(2)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| IpcError::new(&full, "cannot open or create", e))
+}
+
+/// The pose-sample service.
+pub fn poses(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, PoseSampleV1, ()>, IpcError> {
+    fixed(node, prefix, names::POSES, 8)
+}
+
+/// The robot-state service.
+pub fn robot_state(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, RobotStateV1, ()>, IpcError> {
+    fixed(node, prefix, names::ROBOT_STATE, 8)
+}
+
+/// The control-telemetry service.
+pub fn telemetry(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, ControlTelemetryV1, ()>, IpcError> {
+    fixed(node, prefix, names::TELEMETRY, 256)
+}
+
+/// The ground-truth service of the synthetic camera.
+pub fn truth(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, TruthV1, ()>, IpcError> {
+    fixed(node, prefix, names::TRUTH, 64)
+}
+
+/// The event service paired with the publish-subscribe service `leaf`.
+pub fn events(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+    leaf: &str,
+) -> Result<event::PortFactory<ipc::Service>, IpcError> {
+    let full = service_name(prefix, leaf);
+    node.service_builder(&name(&full)?)
+        .event()
+        .max_notifiers(4)
+        .max_listeners(8)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::new(&full, "cannot open or create event", e))
+}
+
+/// A notifier on the event service paired with `leaf`.
+pub fn notifier(node: &Node<ipc::Service>, prefix: &str, leaf: &str) -> Result<Notifier<ipc::Service>, IpcError> {
+    events(node, prefix, leaf)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| IpcError::new(&service_name(prefix, leaf), "cannot create notifier", e))
+}
+
+/// A listener on the event service paired with `leaf`.
+pub fn listener(node: &Node<ipc::Service>, prefix: &str, leaf: &str) -> Result<Listener<ipc::Service>, IpcError> {
+    events(node, prefix, leaf)?
+        .listener_builder()
+        .create()
+        .map_err(|e| IpcError::new(&service_name(prefix, leaf), "cannot create listener", e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::PoseV1;
+    use core::time::Duration;
+
+    fn unique_prefix(tag: &str) -> String {
+        format!("servo-test-{tag}-{}", std::process::id())
+    }
+
+    #[test]
+    fn pose_samples_cross_a_service_and_wake_a_listener() {
+        let prefix = unique_prefix("poses");
+        let node = node("messages-test").unwrap();
+        let svc = poses(&node, &prefix).unwrap();
+        let publisher = svc.publisher_builder().create().unwrap();
+        let subscriber = svc.subscriber_builder().create().unwrap();
+        let notifier = notifier(&node, &prefix, names::POSES).unwrap();
+        let listener = listener(&node, &prefix, names::POSES).unwrap();
+
+        let sample = PoseSampleV1 {
+            sequence: 7,
+            c_h_o: PoseV1 { translation: [0.0, 0.0, 0.6], rotation: [0.1, 0.0, 0.0] },
+            ..Default::default()
+        };
+        publisher.send_copy(sample).unwrap();
+        notifier.notify().unwrap();
+
+        let mut woke = false;
+        listener.timed_wait(|_| woke = true, Duration::from_secs(10)).unwrap();
+        assert!(woke, "the listener must be woken by the notification");
+        let got = subscriber.receive().unwrap().expect("a sample");
+        assert_eq!(*got, sample);
+    }
+
+    #[test]
+    fn frames_carry_a_header_and_are_read_in_place() {
+        let prefix = unique_prefix("frames");
+        let node = node("messages-test-frames").unwrap();
+        let svc = frames(&node, &prefix).unwrap();
+        let publisher = svc.publisher_builder().initial_max_slice_len(640 * 480).create().unwrap();
+        let subscriber = svc.subscriber_builder().create().unwrap();
+
+        let mut sample = publisher.loan_slice_uninit(640 * 480).unwrap();
+        *sample.user_header_mut() = FrameHeaderV1 { sequence: 3, width: 640, height: 480, stride: 640, ..Default::default() };
+        let sample = sample.write_from_fn(|i| (i % 251) as u8);
+        sample.send().unwrap();
+
+        let got = subscriber.receive().unwrap().expect("a frame");
+        assert_eq!(got.user_header().sequence, 3);
+        assert_eq!(got.payload().len(), 640 * 480);
+        assert_eq!(got.payload()[1000], (1000 % 251) as u8);
+        // The subscriber reads the publisher's shared-memory segment in place, not a copy.
+        let mapping = crate::shm::mapping_of(got.payload().as_ptr()).expect("a mapping");
+        assert!(mapping.starts_with("/dev/shm/"), "payload lives in {mapping}");
+    }
+
+    #[test]
+    fn a_slow_subscriber_sees_only_the_newest_frame() {
+        let prefix = unique_prefix("newest");
+        let node = node("messages-test-newest").unwrap();
+        let svc = frames(&node, &prefix).unwrap();
+        let publisher = svc.publisher_builder().initial_max_slice_len(16).create().unwrap();
+        let subscriber = svc.subscriber_builder().create().unwrap();
+        for seq in 0..5u64 {
+            let mut s = publisher.loan_slice_uninit(16).unwrap();
+            s.user_header_mut().sequence = seq;
+            s.write_from_fn(|_| 0).send().unwrap();
+        }
+        let got = subscriber.receive().unwrap().expect("a frame");
+        assert_eq!(got.user_header().sequence, 4);
+        drop(got);
+        assert!(subscriber.receive().unwrap().is_none());
+    }
+}
