@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Installs what this machine lacks to build and run the system: Debian packages (as root, with
+# apt-get, quietly when they are already there), then nothing else: cargo fetches the crates.
+# Sourced or run by tools/run.sh and tools/test.sh; safe to run again.
+set -euo pipefail
+
+PACKAGES=(
+  libopencv-dev clang libclang-dev pkg-config   # the opencv crate over the system OpenCV 4.6
+  libfontconfig1-dev libfreetype-dev fonts-dejavu-core  # plotters' text in the PNG/SVG plots
+  rt-tests                                      # cyclictest, to compare `servo jitter` with
+)
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}" >&2
+  if [ "$(id -u)" -ne 0 ]; then
+    SUDO=sudo
+  else
+    SUDO=
+  fi
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq >/dev/null
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+if ! command -v cargo >/dev/null 2>&1; then
+  echo "setup: cargo not found; install the Rust toolchain (rustup) first" >&2
+  exit 1
+fi
