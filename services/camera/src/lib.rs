@@ -1,1 +1,36 @@
-//! Placeholder while the crate is written.
+//! The camera process's library: where frames come from.
+//!
+//! - [`synthetic`]: the World-To-Screen model of the paper, live. It renders the target as the
+//!   camera on the gripper sees it, from the arm pose `valii-sim` publishes, the *true* hand-eye
+//!   transform and camera (which differ from what vision and control are told by the configured
+//!   errors), and the object's own motion from the scenario; it also gives the ground truth.
+//! - [`replay`]: a real camera or a video file through OpenCV's VideoCapture, and a folder of
+//!   images replayed at a given rate.
+//!
+//! Both write straight into a borrowed buffer (the shared-memory loan of the frame service), so
+//! a frame is never copied on its way to the vision process. No iceoryx2 here: `main.rs` wires it.
+
+pub mod replay;
+pub mod robot_track;
+pub mod synthetic;
+
+/// A frame source failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CameraError {
+    #[error("camera model: {0}")]
+    Model(#[from] servo_models::ModelError),
+    #[error("cannot open {what} {path:?}: {message}")]
+    Open {
+        what: &'static str,
+        path: String,
+        message: String,
+    },
+    #[error("{path:?}: frame {index}: {message}")]
+    Frame {
+        path: String,
+        index: u64,
+        message: String,
+    },
+    #[error("{path:?}: no images match")]
+    NoImages { path: String },
+}

@@ -1,0 +1,223 @@
+//! `servo-camera`: the camera process. Takes frames from the configured source and publishes them
+//! on `<prefix>/frames`: it loans a shared-memory sample, the source writes the image straight
+//! into it, and the vision process reads it in place. The synthetic source also publishes the
+//! ground truth on `<prefix>/truth` for scoring.
+//!
+//! Paced by an absolute-deadline timer at the configured frame rate; a frame that cannot be
+//! produced is skipped, never queued.
+
+use std::{
+    path::PathBuf,
+    process::ExitCode,
+    sync::{
+        Arc,
+        atomic::{AtomicBool, Ordering},
+    },
+    time::Duration,
+};
+
+use anyhow::{Context, bail};
+use clap::Parser;
+use servo_camera::{
+    replay::{FrameSource, ImageFolder, VideoSource},
+    robot_track::{RobotTrack, to_wire},
+    synthetic::SyntheticCamera,
+};
+use servo_config::{SystemConfig, camera::SourceKind, processes::OnRefused};
+use servo_messages::{FrameHeaderV1, TruthV1, field, ipc, pixel_format};
+use servo_rt::{PeriodicTimer, monotonic_ns};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "servo-camera",
+    about = "The camera process: frames into shared memory."
+)]
+struct Args {
+    /// System configuration (the embedded default when absent).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Folder of the run (keeps the synthetic world across restarts); $SERVO_RUN_DIR otherwise.
+    #[arg(long, env = "SERVO_RUN_DIR")]
+    run_dir: Option<PathBuf>,
+    /// Stop after this many frames (tests).
+    #[arg(long)]
+    frames: Option<u64>,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("servo-camera: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+enum Source {
+    Synthetic(Box<SyntheticCamera>),
+    Replay(Box<dyn FrameSource>),
+}
+
+fn run(args: Args) -> anyhow::Result<()> {
+    let cfg = SystemConfig::load(args.config.as_deref())?;
+    let report = servo_rt::apply(&cfg.processes.camera)?;
+    if !report.complete() {
+        eprintln!(
+            "servo-camera: real-time setup incomplete: {}",
+            report.summary()
+        );
+        if cfg.processes.camera.on_refused == OnRefused::Stop {
+            bail!("stopping: processes.camera.on_refused = \"stop\"");
+        }
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("installing signal handlers")?;
+    }
+
+    let mut source = match cfg.camera.source {
+        SourceKind::Synthetic => Source::Synthetic(Box::new(SyntheticCamera::new(
+            &cfg,
+            args.run_dir.as_deref(),
+        )?)),
+        SourceKind::Video => Source::Replay(Box::new(VideoSource::open(
+            cfg.camera.path.as_deref().unwrap_or_default(),
+        )?)),
+        SourceKind::Images => Source::Replay(Box::new(ImageFolder::open(
+            cfg.camera.path.as_deref().unwrap_or_default(),
+            true,
+        )?)),
+    };
+    let (width, height) = match &source {
+        Source::Synthetic(s) => s.frame_size(),
+        Source::Replay(r) => r.size(),
+    };
+    let frame_bytes = width * height;
+    let field_flag = if cfg.camera.field_only {
+        field::EVEN
+    } else {
+        field::FULL
+    };
+
+    let prefix = cfg.system.service_prefix.as_str();
+    let node = ipc::node("camera")?;
+    let frames = ipc::frames(&node, prefix)?;
+    let publisher = frames
+        .publisher_builder()
+        .initial_max_slice_len(frame_bytes)
+        .create()
+        .map_err(|e| ipc::IpcError::new(prefix, "cannot create frame publisher", e))?;
+    let notifier = ipc::notifier(&node, prefix, ipc::names::FRAMES)?;
+    let truth_pub = ipc::truth(&node, prefix)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| ipc::IpcError::new(prefix, "cannot create truth publisher", e))?;
+    let robot_sub = ipc::robot_state(&node, prefix)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc::IpcError::new(prefix, "cannot create robot-state subscriber", e))?;
+
+    let start_ns = monotonic_ns();
+    let epoch_ns = servo_scenario::epoch_ns(start_ns);
+    let period = Duration::from_secs_f64(1.0 / cfg.camera.frame_rate_hz);
+    let mut timer = PeriodicTimer::new(period)?;
+    let mut track = RobotTrack::default();
+    let mut sequence = 0u64;
+    let mut waiting_noted = false;
+    let pid = std::process::id();
+    eprintln!(
+        "servo-camera: {width}x{height} {} frames at {} Hz on {prefix}/frames ({})",
+        if cfg.camera.field_only {
+            "field"
+        } else {
+            "full"
+        },
+        cfg.camera.frame_rate_hz,
+        report.summary()
+    );
+
+    while !stop.load(Ordering::Relaxed) {
+        if args.frames.is_some_and(|n| sequence >= n) {
+            break;
+        }
+        timer.wait()?;
+        let capture_ns = monotonic_ns();
+        while let Some(s) = robot_sub
+            .receive()
+            .map_err(|e| ipc::IpcError::new(prefix, "robot-state receive", e))?
+        {
+            track.push(*s);
+        }
+        let mut sample = publisher
+            .loan_slice(frame_bytes)
+            .map_err(|e| ipc::IpcError::new(prefix, "cannot loan a frame", e))?;
+        let mut truth = None;
+        let produced = match &mut source {
+            Source::Synthetic(cam) => match track.pose_at(capture_ns) {
+                None => {
+                    if !waiting_noted {
+                        eprintln!(
+                            "servo-camera: waiting for the arm's pose on {prefix}/robot_state"
+                        );
+                        waiting_noted = true;
+                    }
+                    false
+                }
+                Some(w_h_g) => {
+                    let t_s = capture_ns.saturating_sub(epoch_ns) as f64 * 1e-9;
+                    truth = Some(cam.render(&w_h_g, t_s, sample.payload_mut(), width)?);
+                    true
+                }
+            },
+            Source::Replay(src) => match src.next_into(sample.payload_mut(), width) {
+                Ok(true) => true,
+                Ok(false) => break,
+                Err(e) => {
+                    eprintln!("servo-camera: skipping a frame: {e}");
+                    false
+                }
+            },
+        };
+        if !produced {
+            continue;
+        }
+        *sample.user_header_mut() = FrameHeaderV1 {
+            sequence,
+            capture_ns,
+            publish_ns: monotonic_ns(),
+            width: width as u32,
+            height: height as u32,
+            stride: width as u32,
+            pixel_format: pixel_format::GRAY8,
+            field: field_flag,
+            source_id: pid,
+        };
+        sample
+            .send()
+            .map_err(|e| ipc::IpcError::new(prefix, "cannot send a frame", e))?;
+        notifier
+            .notify()
+            .map_err(|e| ipc::IpcError::new(prefix, "cannot notify", e))?;
+        if let Some(t) = truth {
+            let msg = TruthV1 {
+                frame_sequence: sequence,
+                capture_ns,
+                c_h_o: to_wire(&t.c_h_o),
+                w_h_o: to_wire(&t.w_h_o),
+                w_h_g: to_wire(&t.w_h_g),
+            };
+            truth_pub
+                .send_copy(msg)
+                .map_err(|e| ipc::IpcError::new(prefix, "cannot send truth", e))?;
+        }
+        sequence += 1;
+    }
+    eprintln!(
+        "servo-camera: {sequence} frames published, {} overruns",
+        timer.overruns()
+    );
+    Ok(())
+}
