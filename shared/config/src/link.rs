@@ -72,6 +72,11 @@ pub struct AlterProfile {
     pub rep_timeout_s: f64,
     /// DDCMP station address (1 on point-to-point).
     pub address: u8,
+    /// STRT / STACK repeat interval while the link starts, milliseconds (reconstructed: 250).
+    pub start_retry_ms: f64,
+    /// Longest wait before an explicit DDCMP ACK when no data message carries it, milliseconds
+    /// (reconstructed: 50, longer than a tick so that acknowledgements ride on the next message).
+    pub ack_delay_ms: f64,
 }
 
 impl Default for AlterProfile {
@@ -96,6 +101,8 @@ impl Default for AlterProfile {
             start: AlterStart::LinkUp,
             rep_timeout_s: 3.0,
             address: 1,
+            start_retry_ms: 250.0,
+            ack_delay_ms: 50.0,
         }
     }
 }
@@ -140,6 +147,8 @@ impl Validate for AlterProfile {
             ("max_total_mm", self.max_total_mm),
             ("max_total_deg", self.max_total_deg),
             ("rep_timeout_s", self.rep_timeout_s),
+            ("start_retry_ms", self.start_retry_ms),
+            ("ack_delay_ms", self.ack_delay_ms),
         ] {
             positive_f64(issues, &format!("{key}.{name}"), v, "");
         }

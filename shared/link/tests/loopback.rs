@@ -1,0 +1,184 @@
+//! Two DDCMP ends connected in memory: start-up, numbering and piggy-backed ACK, duplicates,
+//! NAK with retransmission, REP, and link restart.
+
+use servo_link::ddcmp::{Ddcmp, DdcmpConfig, FrameSink, LinkEvent, LinkState};
+use servo_link::error::LinkError;
+
+#[derive(Default)]
+struct Wire(Vec<u8>);
+
+impl FrameSink for Wire {
+    fn send(&mut self, _now: u64, frame: &[u8]) -> Result<(), LinkError> {
+        self.0.extend_from_slice(frame);
+        Ok(())
+    }
+}
+
+const CFG: DdcmpConfig = DdcmpConfig {
+    address: 1,
+    rep_timeout_ns: 3_000_000_000,
+    start_retry_ns: 250_000_000,
+    ack_delay_ns: 50_000_000,
+};
+
+struct Pair {
+    a: Ddcmp,
+    b: Ddcmp,
+    a_out: Wire,
+    b_out: Wire,
+    a_got: Vec<String>,
+    b_got: Vec<String>,
+}
+
+fn describe(e: LinkEvent<'_>) -> String {
+    match e {
+        LinkEvent::Up => "up".into(),
+        LinkEvent::Restarted => "restarted".into(),
+        LinkEvent::Data(d) => String::from_utf8_lossy(d).into_owned(),
+    }
+}
+
+impl Pair {
+    fn new() -> Self {
+        Self {
+            a: Ddcmp::new(CFG),
+            b: Ddcmp::new(CFG),
+            a_out: Wire::default(),
+            b_out: Wire::default(),
+            a_got: vec![],
+            b_got: vec![],
+        }
+    }
+
+    /// Moves bytes both ways until both wires are empty, passing A's bytes through `mangle`.
+    fn pump(&mut self, now: u64, mut mangle: impl FnMut(Vec<u8>) -> Vec<u8>) {
+        for _ in 0..20 {
+            let from_a = mangle(std::mem::take(&mut self.a_out.0));
+            let from_b = std::mem::take(&mut self.b_out.0);
+            if from_a.is_empty() && from_b.is_empty() {
+                return;
+            }
+            let got = &mut self.b_got;
+            self.b
+                .receive(now, &from_a, &mut self.b_out, |e| got.push(describe(e)))
+                .unwrap();
+            let got = &mut self.a_got;
+            self.a
+                .receive(now, &from_b, &mut self.a_out, |e| got.push(describe(e)))
+                .unwrap();
+        }
+        panic!("link did not settle");
+    }
+
+    fn up(&mut self) {
+        self.a.start(0, &mut self.a_out).unwrap();
+        self.b.start(0, &mut self.b_out).unwrap();
+        self.pump(0, |v| v);
+        assert_eq!(self.a.state(), LinkState::Running);
+        assert_eq!(self.b.state(), LinkState::Running);
+    }
+}
+
+#[test]
+fn start_up_from_both_ends_and_from_one() {
+    let mut p = Pair::new();
+    p.up();
+    assert!(p.a_got.contains(&"up".into()) && p.b_got.contains(&"up".into()));
+
+    // Only one end starts; the other answers STRT with STACK.
+    let mut q = Pair::new();
+    q.a.start(0, &mut q.a_out).unwrap();
+    q.pump(0, |v| v);
+    assert_eq!(q.a.state(), LinkState::Running);
+    assert_eq!(q.b.state(), LinkState::Running);
+}
+
+#[test]
+fn data_is_numbered_and_acknowledged_by_piggyback() {
+    let mut p = Pair::new();
+    p.up();
+    for i in 0..300u32 {
+        let now = 1_000 + i as u64 * 28_000_000;
+        p.a.send_data(now, format!("req{i}").as_bytes(), &mut p.a_out)
+            .unwrap();
+        p.pump(now, |v| v);
+        p.b.send_data(now, format!("rep{i}").as_bytes(), &mut p.b_out)
+            .unwrap();
+        p.pump(now, |v| v);
+    }
+    assert_eq!(p.b_got.iter().filter(|s| s.starts_with("req")).count(), 300);
+    assert_eq!(p.a_got.iter().filter(|s| s.starts_with("rep")).count(), 300);
+    // Every ACK rode on a data message: no explicit ACK after start-up (one each for STACK).
+    assert!(
+        p.a.counters().acks_sent <= 1 && p.b.counters().acks_sent <= 1,
+        "{:?}",
+        p.a.counters()
+    );
+    // Numbers wrapped past 255 without loss.
+    assert_eq!(p.b.counters().out_of_sequence, 0);
+}
+
+#[test]
+fn corrupted_data_is_naked_and_retransmitted() {
+    let mut p = Pair::new();
+    p.up();
+    p.a.send_data(10, b"hello", &mut p.a_out).unwrap();
+    let mut first = true;
+    p.pump(10, |mut v| {
+        if first && v.len() > 10 {
+            v[9] ^= 0x10; // a data byte
+            first = false;
+        }
+        v
+    });
+    assert_eq!(p.b.counters().naks_sent, 1);
+    assert_eq!(p.a.counters().naks_received, 1);
+    assert_eq!(p.a.counters().retransmits, 1);
+    assert_eq!(p.b_got.iter().filter(|s| *s == "hello").count(), 1);
+}
+
+#[test]
+fn duplicate_is_acknowledged_and_dropped() {
+    let mut p = Pair::new();
+    p.up();
+    p.a.send_data(10, b"once", &mut p.a_out).unwrap();
+    p.pump(10, |v| {
+        let mut d = v.clone();
+        d.extend_from_slice(&v);
+        d
+    });
+    assert_eq!(p.b_got.iter().filter(|s| *s == "once").count(), 1);
+    assert_eq!(p.b.counters().duplicates, 1);
+}
+
+#[test]
+fn lost_message_recovered_by_rep() {
+    let mut p = Pair::new();
+    p.up();
+    p.a.send_data(10, b"lost", &mut p.a_out).unwrap();
+    p.pump(10, |_| Vec::new());
+    assert!(p.b_got.iter().all(|s| s != "lost"));
+    // The REP timer fires; B answers NAK 3 (its R is behind), A retransmits.
+    let later = 10 + CFG.rep_timeout_ns;
+    p.a.poll_timers(later, &mut p.a_out).unwrap();
+    assert_eq!(p.a.counters().reps_sent, 1);
+    p.pump(later, |v| v);
+    assert_eq!(p.b_got.iter().filter(|s| *s == "lost").count(), 1);
+}
+
+#[test]
+fn restart_while_running() {
+    let mut p = Pair::new();
+    p.up();
+    p.a.send_data(10, b"before", &mut p.a_out).unwrap();
+    p.pump(10, |v| v);
+    p.a.start(20, &mut p.a_out).unwrap();
+    p.pump(20, |v| v);
+    assert_eq!(p.a.state(), LinkState::Running);
+    assert_eq!(p.b.state(), LinkState::Running);
+    assert!(p.b_got.contains(&"restarted".into()));
+    assert_eq!(p.b.counters().link_restarts, 1);
+    p.a.send_data(30, b"after", &mut p.a_out).unwrap();
+    p.pump(30, |v| v);
+    assert!(p.b_got.contains(&"after".into()));
+}
