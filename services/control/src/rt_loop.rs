@@ -1,0 +1,360 @@
+//! The real-time thread of the control process: it owns the ALTER link and answers every request
+//! before its deadline.
+//!
+//! Per request: take the newest pose sample from the lock-free handoff (written by the IPC
+//! thread), pass it through the outlier gate, feed it to the control core with the gripper's pose
+//! at the image's capture time, hold when poses stop, step the core, bound the correction with
+//! the safety layer, reply, record the latencies, and push a telemetry record.
+//!
+//! It must never allocate, lock, block on anything but the link's own read with a deadline, or
+//! panic: every buffer is made in [`RtLoop::new`], samples leave through wait-free SPSC rings
+//! (`rtrb`, [`SampleSink`]) that drop and count when full, and the pose arrives through a
+//! wait-free triple buffer. iceoryx2, logging and files are other threads' work.
+
+use std::sync::{
+    Arc,
+    atomic::{AtomicBool, AtomicU64, Ordering},
+};
+
+use servo_config::SystemConfig;
+use servo_geometry::Transform;
+use servo_latency::{MetricId, SampleSink};
+use servo_messages::{ControlTelemetryV1, PoseSampleV1, PoseV1, telemetry_flags};
+use servo_scenario::Scenario;
+
+use crate::{
+    ControlCore, Correction,
+    safety::{GateVerdict, Limits, PoseGate},
+};
+
+/// What the link reported, as the loop needs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkEvent {
+    /// Nothing before the deadline.
+    Idle,
+    /// An ALTER request for `tick`; `late` when the controller flags the previous reply as late
+    /// or missing.
+    Request {
+        tick: u16,
+        received_ns: u64,
+        late: bool,
+    },
+    /// ALTER is over (`code` 0: ended cleanly).
+    AlterEnded { code: u16 },
+    /// The link went down or was restarted; ALTER is over.
+    LinkLost,
+    /// Anything else (link up, terminal text).
+    Other,
+}
+
+/// The serial side, as the loop sees it: a driver that never allocates.
+pub trait AlterLink {
+    /// Waits for the next event until `deadline_ns` (CLOCK_MONOTONIC).
+    fn poll(&mut self, deadline_ns: u64) -> LinkEvent;
+    /// Sends the correction for `tick`; false when it could not be written.
+    fn reply(&mut self, tick: u16, c: &Correction) -> bool;
+    /// Ends ALTER.
+    fn end_alter(&mut self);
+}
+
+/// Counters the loop keeps for the other threads (relaxed atomics: wait-free).
+#[derive(Debug, Default)]
+pub struct RtCounters {
+    pub requests: AtomicU64,
+    pub replies: AtomicU64,
+    pub reply_failures: AtomicU64,
+    /// Requests whose status said the previous reply was late or missing.
+    pub missed_replies: AtomicU64,
+    pub poses_used: AtomicU64,
+    pub poses_rejected_frames: AtomicU64,
+    pub outliers: AtomicU64,
+    pub clipped: AtomicU64,
+    pub holding_ticks: AtomicU64,
+    pub telemetry_dropped: AtomicU64,
+    /// Largest correction sent, micrometres and micro-radians.
+    pub max_step_um: AtomicU64,
+    pub max_step_urad: AtomicU64,
+    /// 0 running, else the ALT_ERR code + 1, or u64::MAX when the link was lost.
+    pub alter_end: AtomicU64,
+}
+
+/// The metrics the loop records (ids in the latency logger).
+#[derive(Debug, Clone, Copy)]
+pub struct RtMetrics {
+    /// Request fully received to reply written.
+    pub reply: MetricId,
+    /// Deviation of the request period from the tick.
+    pub tick_jitter: MetricId,
+    /// Capture of the image to its use in a tick.
+    pub pose_age: MetricId,
+    /// Capture to pose published by vision.
+    pub vision: MetricId,
+    /// Frame published by the camera to received by vision.
+    pub frame_transport: MetricId,
+}
+
+const HISTORY: usize = 512;
+
+/// The loop's state.
+pub struct RtLoop<L: AlterLink> {
+    link: L,
+    core: ControlCore,
+    limits: Limits,
+    gate: PoseGate,
+    poses: triple_buffer::Output<PoseSampleV1>,
+    telemetry: rtrb::Producer<ControlTelemetryV1>,
+    latency: SampleSink,
+    metrics: RtMetrics,
+    counters: Arc<RtCounters>,
+    stop: Arc<AtomicBool>,
+    scenario: Scenario,
+    epoch_ns: u64,
+    tick_ns: u64,
+    pose_timeout_ns: u64,
+    w_h_g: Transform,
+    history: [(u64, Transform); HISTORY],
+    history_next: usize,
+    last_sample: (u32, u64),
+    last_pose_ns: u64,
+    last_request_ns: u64,
+    last_error: [f64; 6],
+    last_desired_step: f64,
+}
+
+impl<L: AlterLink> std::fmt::Debug for RtLoop<L> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RtLoop")
+            .field("tick_ns", &self.tick_ns)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Everything the loop is made of (built on a non-real-time thread).
+#[allow(missing_debug_implementations)]
+pub struct RtParts<L: AlterLink> {
+    pub link: L,
+    pub core: ControlCore,
+    pub poses: triple_buffer::Output<PoseSampleV1>,
+    pub telemetry: rtrb::Producer<ControlTelemetryV1>,
+    pub latency: SampleSink,
+    pub metrics: RtMetrics,
+    pub counters: Arc<RtCounters>,
+    pub stop: Arc<AtomicBool>,
+    /// The gripper's pose when ALTER starts, `W_H_G`.
+    pub w_h_g0: Transform,
+    /// The run's epoch (desired-pose steps are timed from it).
+    pub epoch_ns: u64,
+}
+
+fn wire(h: &Transform) -> PoseV1 {
+    let (translation, rotation) = servo_geometry::parts(h);
+    PoseV1 {
+        translation,
+        rotation,
+    }
+}
+
+fn from_wire(p: &PoseV1) -> Transform {
+    servo_geometry::transform(p.translation, p.rotation)
+}
+
+impl<L: AlterLink> RtLoop<L> {
+    pub fn new(cfg: &SystemConfig, parts: RtParts<L>) -> Self {
+        let tick_ns = (cfg.link.profile.tick_ms * 1e6) as u64;
+        Self {
+            link: parts.link,
+            core: parts.core,
+            limits: Limits::new(&cfg.safety),
+            gate: PoseGate::new(&cfg.safety),
+            poses: parts.poses,
+            telemetry: parts.telemetry,
+            latency: parts.latency,
+            metrics: parts.metrics,
+            counters: parts.counters,
+            stop: parts.stop,
+            scenario: Scenario::new(&cfg.scenario, &cfg.control.desired),
+            epoch_ns: parts.epoch_ns,
+            tick_ns,
+            pose_timeout_ns: (cfg.safety.pose_timeout_s * 1e9) as u64,
+            w_h_g: parts.w_h_g0,
+            history: [(0, parts.w_h_g0); HISTORY],
+            history_next: 0,
+            last_sample: (u32::MAX, u64::MAX),
+            last_pose_ns: 0,
+            last_request_ns: 0,
+            last_error: [0.0; 6],
+            last_desired_step: f64::NEG_INFINITY,
+        }
+    }
+
+    /// The gripper's pose as the loop models it (start pose plus the corrections sent).
+    pub fn gripper_pose(&self) -> Transform {
+        self.w_h_g
+    }
+
+    fn pose_at(&self, t_ns: u64) -> Transform {
+        // Newest entry at or before t_ns; the history is in time order.
+        let mut best = self.history[(self.history_next + HISTORY - 1) % HISTORY];
+        for k in 1..=HISTORY {
+            let e = self.history[(self.history_next + HISTORY - k) % HISTORY];
+            best = e;
+            if e.0 <= t_ns {
+                break;
+            }
+        }
+        best.1
+    }
+
+    /// Runs until `stop` is set or ALTER ends; ends ALTER on the way out. Returns the end code
+    /// (0 clean, else the ALT_ERR code, or u16::MAX when the link was lost).
+    pub fn run(&mut self, now_ns: impl Fn() -> u64) -> u16 {
+        let mut end_code = 0u16;
+        while !self.stop.load(Ordering::Relaxed) {
+            let deadline = now_ns() + 50_000_000;
+            match self.link.poll(deadline) {
+                LinkEvent::Request {
+                    tick,
+                    received_ns,
+                    late,
+                } => self.on_request(tick, received_ns, late, &now_ns),
+                LinkEvent::AlterEnded { code } => {
+                    end_code = code;
+                    self.counters
+                        .alter_end
+                        .store(code as u64 + 1, Ordering::Relaxed);
+                    break;
+                }
+                LinkEvent::LinkLost => {
+                    end_code = u16::MAX;
+                    self.counters.alter_end.store(u64::MAX, Ordering::Relaxed);
+                    break;
+                }
+                LinkEvent::Idle | LinkEvent::Other => {}
+            }
+        }
+        self.link.end_alter();
+        end_code
+    }
+
+    fn on_request(&mut self, tick: u16, received_ns: u64, late: bool, now_ns: &impl Fn() -> u64) {
+        let c = &self.counters;
+        c.requests.fetch_add(1, Ordering::Relaxed);
+        if late {
+            c.missed_replies.fetch_add(1, Ordering::Relaxed);
+        }
+        if self.last_request_ns != 0 {
+            let period = received_ns.saturating_sub(self.last_request_ns);
+            self.latency.record(
+                self.metrics.tick_jitter,
+                period.abs_diff(self.tick_ns).max(1),
+            );
+        }
+        self.last_request_ns = received_ns;
+        let now_s = received_ns.saturating_sub(self.epoch_ns) as f64 * 1e-9;
+        let mut flags = 0u32;
+
+        // The desired pose of the run's program.
+        let step = self
+            .scenario
+            .step_times()
+            .filter(|t| *t <= now_s)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if step != self.last_desired_step {
+            self.last_desired_step = step;
+            let h_d = self.scenario.desired_at(now_s);
+            self.core.set_desired(&h_d);
+        }
+
+        // The newest pose sample.
+        let s = *self.poses.read();
+        let mut pose_capture_ns = 0;
+        if (s.source_id, s.sequence) != self.last_sample && s.publish_ns != 0 {
+            self.last_sample = (s.source_id, s.sequence);
+            if s.is_ok() {
+                let c_h_o = from_wire(&s.c_h_o);
+                match self.gate.check(&c_h_o, s.capture_ns) {
+                    GateVerdict::Accept => {
+                        let w_h_g_cap = self.pose_at(s.capture_ns);
+                        let cap_s = s.capture_ns.saturating_sub(self.epoch_ns) as f64 * 1e-9;
+                        if self.core.on_pose(&c_h_o, &w_h_g_cap, cap_s, now_s) {
+                            flags |= telemetry_flags::NEW_POSE;
+                            self.last_pose_ns = s.capture_ns;
+                            pose_capture_ns = s.capture_ns;
+                            c.poses_used.fetch_add(1, Ordering::Relaxed);
+                            let err = servo_geometry::camera_motion(&c_h_o, self.core.desired());
+                            let (t, r) = servo_geometry::parts(&err);
+                            self.last_error = [t[0], t[1], t[2], r[0], r[1], r[2]];
+                            self.latency.record(
+                                self.metrics.pose_age,
+                                received_ns.saturating_sub(s.capture_ns).max(1),
+                            );
+                            self.latency.record(
+                                self.metrics.vision,
+                                s.publish_ns.saturating_sub(s.capture_ns).max(1),
+                            );
+                            self.latency.record(
+                                self.metrics.frame_transport,
+                                s.frame_receive_ns.saturating_sub(s.frame_publish_ns).max(1),
+                            );
+                        }
+                    }
+                    GateVerdict::Outlier => {
+                        flags |= telemetry_flags::OUTLIER;
+                        c.outliers.fetch_add(1, Ordering::Relaxed);
+                    }
+                    GateVerdict::Confirming => {}
+                }
+            } else {
+                c.poses_rejected_frames.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        if received_ns.saturating_sub(self.last_pose_ns) > self.pose_timeout_ns {
+            self.core.hold();
+            flags |= telemetry_flags::HOLDING;
+            c.holding_ticks.fetch_add(1, Ordering::Relaxed);
+        }
+
+        // The law, the limits, the reply.
+        let raw = self.core.tick(now_s, &self.w_h_g);
+        let (out, limited) = self.limits.limit(&raw, &self.w_h_g);
+        if limited.any() {
+            flags |= telemetry_flags::CLIPPED;
+            c.clipped.fetch_add(1, Ordering::Relaxed);
+        }
+        let ok = self.link.reply(tick, &out);
+        let reply_ns = now_ns();
+        if ok {
+            c.replies.fetch_add(1, Ordering::Relaxed);
+        } else {
+            c.reply_failures.fetch_add(1, Ordering::Relaxed);
+        }
+        self.latency.record(
+            self.metrics.reply,
+            reply_ns.saturating_sub(received_ns).max(1),
+        );
+        c.max_step_um
+            .fetch_max((out.translation.norm() * 1e6) as u64, Ordering::Relaxed);
+        c.max_step_urad
+            .fetch_max((out.rotation.norm() * 1e6) as u64, Ordering::Relaxed);
+
+        self.w_h_g = out.apply(&self.w_h_g);
+        self.history[self.history_next] = (reply_ns, self.w_h_g);
+        self.history_next = (self.history_next + 1) % HISTORY;
+
+        let v = out.as_vector();
+        let record = ControlTelemetryV1 {
+            tick: tick as u64,
+            request_ns: received_ns,
+            reply_ns,
+            pose_capture_ns,
+            error: self.last_error,
+            correction: [v[0], v[1], v[2], v[3], v[4], v[5]],
+            w_h_g: wire(&self.w_h_g),
+            flags,
+            poses_used: c.poses_used.load(Ordering::Relaxed) as u32,
+        };
+        if self.telemetry.push(record).is_err() {
+            c.telemetry_dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}

@@ -1,0 +1,364 @@
+//! The safety layer between the control law and the arm: every correction passes through it on
+//! its way to the serial line.
+//!
+//! - per-tick limits on translation and rotation (the vector is scaled, its direction kept);
+//! - accumulated limits since ALTER began (per translation axis, and the total rotation angle);
+//! - a workspace box for the gripper position;
+//! - an outlier gate on pose samples: a pose that jumps further than the configured distance from
+//!   the last accepted one is refused; after a gap longer than the pose timeout (a vision
+//!   restart, say) a new pose is accepted only once a second one agrees with it, so one stray
+//!   estimate cannot start a motion.
+//!
+//! The pose timeout and the ramps down to hold and back up live in the control core; this layer
+//! only bounds what reaches the arm. Real-time contract: no allocation, no blocking, no panic;
+//! non-finite input gives a zero correction.
+
+use nalgebra::Vector3;
+use servo_config::safety::SafetySection;
+use servo_geometry::{Transform, axis_angle};
+
+use crate::Correction;
+
+/// What the layer did to one correction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Limited {
+    /// Scaled down by the per-tick limit.
+    pub step_clipped: bool,
+    /// Cut by the accumulated limit.
+    pub total_clipped: bool,
+    /// Cut by the workspace box.
+    pub workspace_clipped: bool,
+    /// Input was not finite: replaced by zero.
+    pub non_finite: bool,
+}
+
+impl Limited {
+    pub fn any(&self) -> bool {
+        self.step_clipped || self.total_clipped || self.workspace_clipped || self.non_finite
+    }
+}
+
+/// Limits on corrections.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    max_step_m: f64,
+    max_step_rad: f64,
+    max_total_m: f64,
+    max_total_rad: f64,
+    box_min: Vector3<f64>,
+    box_max: Vector3<f64>,
+    total_t: Vector3<f64>,
+    total_r: nalgebra::UnitQuaternion<f64>,
+}
+
+impl Limits {
+    pub fn new(s: &SafetySection) -> Self {
+        Self {
+            max_step_m: s.max_step_mm * 1e-3,
+            max_step_rad: s.max_step_deg.to_radians(),
+            max_total_m: s.max_total_mm * 1e-3,
+            max_total_rad: s.max_total_deg.to_radians(),
+            box_min: Vector3::from(s.workspace_min_m),
+            box_max: Vector3::from(s.workspace_max_m),
+            total_t: Vector3::zeros(),
+            total_r: nalgebra::UnitQuaternion::identity(),
+        }
+    }
+
+    /// Largest translation per tick, metres.
+    pub fn max_step_m(&self) -> f64 {
+        self.max_step_m
+    }
+
+    /// Largest rotation per tick, radians.
+    pub fn max_step_rad(&self) -> f64 {
+        self.max_step_rad
+    }
+
+    /// Accumulated translation (m) and rotation angle (rad) since the start.
+    pub fn totals(&self) -> (Vector3<f64>, f64) {
+        (self.total_t, self.total_r.angle())
+    }
+
+    /// Forget the accumulated totals (a new ALTER session).
+    pub fn reset_totals(&mut self) {
+        self.total_t = Vector3::zeros();
+        self.total_r = nalgebra::UnitQuaternion::identity();
+    }
+
+    /// Bounds `c`, to be applied to the gripper at `w_h_g`, and accounts for it.
+    pub fn limit(&mut self, c: &Correction, w_h_g: &Transform) -> (Correction, Limited) {
+        let mut flags = Limited::default();
+        let mut t = c.translation;
+        let mut r = c.rotation;
+        if !(t.iter().chain(r.iter()).all(|v| v.is_finite())) {
+            flags.non_finite = true;
+            return (Correction::zero(), flags);
+        }
+        // Per tick.
+        let tn = t.norm();
+        if tn > self.max_step_m {
+            t *= self.max_step_m / tn;
+            flags.step_clipped = true;
+        }
+        let rn = r.norm();
+        if rn > self.max_step_rad {
+            r *= self.max_step_rad / rn;
+            flags.step_clipped = true;
+        }
+        // Accumulated translation, per axis; and the workspace box.
+        let p = w_h_g.translation.vector;
+        for i in 0..3 {
+            let total = self.total_t[i] + t[i];
+            let bounded = total.clamp(-self.max_total_m, self.max_total_m);
+            if bounded != total {
+                t[i] = bounded - self.total_t[i];
+                flags.total_clipped = true;
+            }
+            // The workspace box: never further out, always allowed back in.
+            let next = p[i] + t[i];
+            if next > self.box_max[i] && t[i] > 0.0 {
+                t[i] = (self.box_max[i] - p[i]).max(0.0);
+                flags.workspace_clipped = true;
+            } else if next < self.box_min[i] && t[i] < 0.0 {
+                t[i] = (self.box_min[i] - p[i]).min(0.0);
+                flags.workspace_clipped = true;
+            }
+        }
+        // Accumulated rotation angle: shrink the step until the total stays inside.
+        let step_q = axis_angle::from_vector(&r);
+        let new_total = step_q * self.total_r;
+        if new_total.angle() > self.max_total_rad && new_total.angle() > self.total_r.angle() {
+            // Keep only the part of the step that does not grow the total angle past the limit.
+            let mut lo = 0.0;
+            let mut hi = 1.0;
+            for _ in 0..30 {
+                let mid = 0.5 * (lo + hi);
+                let q = axis_angle::from_vector(&(r * mid)) * self.total_r;
+                if q.angle() > self.max_total_rad {
+                    hi = mid
+                } else {
+                    lo = mid
+                }
+            }
+            r *= lo;
+            flags.total_clipped = true;
+        }
+        self.total_t += t;
+        self.total_r = axis_angle::from_vector(&r) * self.total_r;
+        (
+            Correction {
+                translation: t,
+                rotation: r,
+            },
+            flags,
+        )
+    }
+}
+
+/// What the gate said of a pose sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GateVerdict {
+    /// Use it.
+    Accept,
+    /// Too far from the last accepted pose: refused.
+    Outlier,
+    /// First pose after a gap: held back until a second one agrees.
+    Confirming,
+}
+
+/// The outlier gate on pose samples (camera frame).
+#[derive(Debug, Clone)]
+pub struct PoseGate {
+    max_jump_m: f64,
+    max_jump_rad: f64,
+    gap_ns: u64,
+    last: Option<(Transform, u64)>,
+    candidate: Option<Transform>,
+    consecutive_outliers: u32,
+}
+
+impl PoseGate {
+    pub fn new(s: &SafetySection) -> Self {
+        Self {
+            max_jump_m: s.outlier_mm * 1e-3,
+            max_jump_rad: s.outlier_deg.to_radians(),
+            gap_ns: (s.pose_timeout_s * 1e9) as u64,
+            last: None,
+            candidate: None,
+            consecutive_outliers: 0,
+        }
+    }
+
+    fn close(&self, a: &Transform, b: &Transform) -> bool {
+        let (dt, dr) = servo_geometry::distance(a, b);
+        dt <= self.max_jump_m && dr <= self.max_jump_rad
+    }
+
+    /// Judges the pose `c_h_o` captured at `capture_ns`.
+    pub fn check(&mut self, c_h_o: &Transform, capture_ns: u64) -> GateVerdict {
+        let fresh =
+            matches!(self.last, Some((_, t)) if capture_ns.saturating_sub(t) <= self.gap_ns);
+        if fresh {
+            let (last, _) = self.last.unwrap_or((*c_h_o, capture_ns));
+            if self.close(&last, c_h_o) {
+                self.last = Some((*c_h_o, capture_ns));
+                self.consecutive_outliers = 0;
+                return GateVerdict::Accept;
+            }
+            self.consecutive_outliers += 1;
+            // A run of outliers that agree with each other is the new truth (the object was
+            // moved by hand, say): re-acquire through confirmation.
+            if self.consecutive_outliers >= 3 {
+                self.last = None;
+            }
+            return GateVerdict::Outlier;
+        }
+        // After a gap (or at the start): two poses that agree.
+        match self.candidate.take() {
+            Some(c) if self.close(&c, c_h_o) => {
+                self.last = Some((*c_h_o, capture_ns));
+                self.consecutive_outliers = 0;
+                GateVerdict::Accept
+            }
+            _ => {
+                self.candidate = Some(*c_h_o);
+                GateVerdict::Confirming
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use servo_geometry::transform;
+
+    fn section() -> SafetySection {
+        SafetySection::default()
+    }
+
+    #[test]
+    fn step_limit_scales_keeping_direction() {
+        let mut l = Limits::new(&section());
+        let c = Correction {
+            translation: Vector3::new(0.003, 0.004, 0.0),
+            rotation: Vector3::new(0.0, 0.0, 0.1),
+        };
+        let (out, f) = l.limit(&c, &transform([0.3, 0.0, 0.5], [0.0; 3]));
+        assert!(f.step_clipped);
+        assert!((out.translation.norm() - 0.002).abs() < 1e-12);
+        assert!((out.translation.normalize() - c.translation.normalize()).norm() < 1e-12);
+        assert!((out.rotation.norm() - 0.5f64.to_radians()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn accumulated_limit_holds_per_axis() {
+        let mut s = section();
+        s.max_total_mm = 5.0;
+        let mut l = Limits::new(&s);
+        let w_h_g = transform([0.3, 0.0, 0.5], [0.0; 3]);
+        let c = Correction {
+            translation: Vector3::new(0.002, 0.0, 0.0),
+            rotation: Vector3::zeros(),
+        };
+        let mut moved = 0.0;
+        for _ in 0..10 {
+            moved += l.limit(&c, &w_h_g).0.translation.x;
+        }
+        assert!((moved - 0.005).abs() < 1e-12, "{moved}");
+        // Moving back is allowed.
+        let back = Correction {
+            translation: Vector3::new(-0.002, 0.0, 0.0),
+            rotation: Vector3::zeros(),
+        };
+        let (out, f) = l.limit(&back, &w_h_g);
+        assert!(!f.total_clipped);
+        assert!((out.translation.x + 0.002).abs() < 1e-12);
+    }
+
+    #[test]
+    fn accumulated_rotation_is_bounded() {
+        let mut s = section();
+        s.max_total_deg = 2.0;
+        let mut l = Limits::new(&s);
+        let w_h_g = transform([0.3, 0.0, 0.5], [0.0; 3]);
+        let c = Correction {
+            translation: Vector3::zeros(),
+            rotation: Vector3::new(0.0, 0.4f64.to_radians(), 0.0),
+        };
+        for _ in 0..20 {
+            l.limit(&c, &w_h_g);
+        }
+        assert!(
+            l.totals().1.to_degrees() <= 2.0 + 1e-6,
+            "{}",
+            l.totals().1.to_degrees()
+        );
+        assert!(l.totals().1.to_degrees() > 1.9);
+    }
+
+    #[test]
+    fn workspace_box_stops_motion_outwards_only() {
+        let mut s = section();
+        s.workspace_max_m = [0.301, 0.9, 1.2];
+        let mut l = Limits::new(&s);
+        let at = transform([0.3, 0.0, 0.5], [0.0; 3]);
+        let out_c = Correction {
+            translation: Vector3::new(0.002, 0.0, 0.0),
+            rotation: Vector3::zeros(),
+        };
+        let (o, f) = l.limit(&out_c, &at);
+        assert!(f.workspace_clipped);
+        assert!(
+            (o.translation.x - 0.001).abs() < 1e-9,
+            "{}",
+            o.translation.x
+        );
+        let in_c = Correction {
+            translation: Vector3::new(-0.002, 0.0, 0.0),
+            rotation: Vector3::zeros(),
+        };
+        let (o, f) = l.limit(&in_c, &at);
+        assert!(!f.workspace_clipped);
+        assert!((o.translation.x + 0.002).abs() < 1e-12);
+    }
+
+    #[test]
+    fn non_finite_gives_zero() {
+        let mut l = Limits::new(&section());
+        let c = Correction {
+            translation: Vector3::new(f64::NAN, 0.0, 0.0),
+            rotation: Vector3::zeros(),
+        };
+        let (o, f) = l.limit(&c, &transform([0.0; 3], [0.0; 3]));
+        assert!(f.non_finite);
+        assert_eq!(o, Correction::zero());
+    }
+
+    #[test]
+    fn gate_confirms_after_a_gap_and_refuses_jumps() {
+        let mut g = PoseGate::new(&section());
+        let p = transform([0.0, 0.0, 0.6], [0.0; 3]);
+        let ms = 1_000_000u64;
+        assert_eq!(g.check(&p, 0), GateVerdict::Confirming);
+        assert_eq!(g.check(&p, 28 * ms), GateVerdict::Accept);
+        assert_eq!(
+            g.check(&transform([0.001, 0.0, 0.6], [0.0; 3]), 56 * ms),
+            GateVerdict::Accept
+        );
+        // A jump of 20 cm is refused.
+        assert_eq!(
+            g.check(&transform([0.2, 0.0, 0.6], [0.0; 3]), 84 * ms),
+            GateVerdict::Outlier
+        );
+        assert_eq!(
+            g.check(&transform([0.001, 0.0, 0.6], [0.0; 3]), 112 * ms),
+            GateVerdict::Accept
+        );
+        // After a gap of 2 s: confirmation again.
+        let q = transform([0.03, 0.0, 0.6], [0.0; 3]);
+        assert_eq!(g.check(&q, 2_112 * ms), GateVerdict::Confirming);
+        assert_eq!(g.check(&q, 2_140 * ms), GateVerdict::Accept);
+    }
+}
