@@ -23,12 +23,15 @@ enum Command {
     /// Print or validate the system configuration.
     #[command(subcommand)]
     Config(cmd::config::ConfigCmd),
+    /// Measure wake-up latency on a real-time core, like cyclictest (or a live link's period).
+    Jitter(cmd::jitter::JitterArgs),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Config(c) => cmd::config::run(c),
+        Command::Jitter(a) => cmd::jitter::run(a),
     };
     match result {
         Ok(code) => code,

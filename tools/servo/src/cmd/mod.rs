@@ -1,3 +1,4 @@
 //! One module per subcommand of `servo`.
 
 pub mod config;
+pub mod jitter;

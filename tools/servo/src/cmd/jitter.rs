@@ -1,0 +1,447 @@
+//! `servo jitter`: what the real-time core will see, measured the way cyclictest measures it.
+//!
+//! A thread pinned to `--cpu`, SCHED_FIFO at `--priority`, memory locked, wakes on absolute
+//! CLOCK_MONOTONIC deadlines every `--interval-us` ([`servo_rt::PeriodicTimer`]) for
+//! `--duration-s` and records its wake-up latency (woke - deadline) through the wait-free sink
+//! into a preallocated HdrHistogram ([`servo_latency`]). A line per second, a final table,
+//! `--json`, `--hlog FILE`; `--load` runs a background load on the other cores meanwhile.
+//!
+//! `--serial PATH` measures a live link instead: see [`serial`].
+
+mod serial;
+
+use std::{
+    path::PathBuf,
+    process::ExitCode,
+    sync::{
+        Arc,
+        atomic::{AtomicBool, AtomicU64, Ordering},
+    },
+    time::Duration,
+};
+
+use anyhow::{Context, bail};
+use clap::{Args, ValueEnum};
+use servo_config::{SystemConfig, processes::OnRefused};
+use servo_latency::{IntervalStats, LatencyLogBuilder, MetricSpec, MetricSummary};
+use servo_rt::{PeriodicTimer, RtReport, RtSetup, monotonic_ns};
+
+#[derive(Debug, Args)]
+pub struct JitterArgs {
+    /// Core of the measuring thread [default: the configuration's control core].
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority of the measuring thread [default: the configuration's control
+    /// priority].
+    #[arg(long)]
+    pub priority: Option<i32>,
+    /// Period of the wake-ups, microseconds.
+    #[arg(long, default_value_t = 1000)]
+    pub interval_us: u64,
+    /// How long to measure, seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub duration_s: f64,
+    /// Print one JSON object (min_us, avg_us, p50_us, p99_us, p999_us, max_us, samples,
+    /// overruns, ...) on stdout instead of the table; live lines go to stderr.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the wake-up latencies (ns) as an HdrHistogram interval log, one interval a second.
+    #[arg(long, value_name = "FILE")]
+    pub hlog: Option<PathBuf>,
+    /// Run a background load on the other cores while measuring.
+    #[arg(long, value_enum, num_args = 0..=1, default_missing_value = "mixed", value_name = "KIND")]
+    pub load: Option<LoadKind>,
+    /// Load threads [default: one per core other than --cpu].
+    #[arg(long, requires = "load")]
+    pub load_threads: Option<usize>,
+    /// No live line.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Give up instead of measuring degraded when mlockall, pinning or SCHED_FIFO is refused.
+    #[arg(long)]
+    pub strict: bool,
+    /// The system configuration [default: the embedded one].
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Measure the request period of a live ALTER link on this serial port (or pty) instead,
+    /// without answering.
+    #[arg(long, value_name = "PATH")]
+    pub serial: Option<PathBuf>,
+    /// Baud rate for --serial [default: the configuration's link profile].
+    #[arg(long, requires = "serial")]
+    pub baud: Option<u32>,
+}
+
+/// Background loads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LoadKind {
+    /// Arithmetic in registers: keeps the cores busy, not the caches.
+    Cpu,
+    /// Streams through 64 MiB per thread: evicts the caches, loads the memory bus.
+    Memory,
+    /// System calls (stat) in a loop: kernel entries and exits, locks.
+    Syscall,
+    /// All three, in turn, 10 ms each.
+    Mixed,
+}
+
+/// What a run measured.
+#[derive(Debug, Clone)]
+pub struct JitterResult {
+    pub latency: MetricSummary,
+    pub overruns: u64,
+    pub dropped: u64,
+    pub rt: RtReport,
+    pub mlocked: bool,
+    pub cpu: Option<usize>,
+    pub priority: Option<i32>,
+    pub interval_us: u64,
+    pub duration_s: f64,
+    pub load: Option<(LoadKind, usize)>,
+    pub hlog: Option<PathBuf>,
+}
+
+pub fn run(args: JitterArgs) -> anyhow::Result<ExitCode> {
+    let cfg = SystemConfig::load(args.config.as_deref()).context("loading the configuration")?;
+    if let Some(path) = &args.serial {
+        return serial::run(path, &args, &cfg);
+    }
+    if args.interval_us == 0 || args.interval_us > 10_000_000 {
+        bail!(
+            "--interval-us {}: expected 1 to 10000000 microseconds",
+            args.interval_us
+        );
+    }
+    if !(args.duration_s > 0.0 && args.duration_s <= 86_400.0) {
+        bail!(
+            "--duration-s {}: expected more than 0 and at most 86400 seconds",
+            args.duration_s
+        );
+    }
+    let cpu = args.cpu.or(cfg.processes.control.cpu);
+    let priority = args
+        .priority
+        .or(cfg.processes.control.priority)
+        .or(Some(80));
+    let json = args.json;
+    let quiet = args.quiet;
+    let result = measure(&args, cpu, priority, |s| {
+        if !quiet {
+            let line = live_line(s);
+            if json {
+                eprintln!("{line}")
+            } else {
+                println!("{line}")
+            }
+        }
+    })?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&to_json(&result))?);
+    } else {
+        print!("{}", table(&result));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Run the measurement; `on_interval` sees each second's figures.
+pub fn measure(
+    args: &JitterArgs,
+    cpu: Option<usize>,
+    priority: Option<i32>,
+    mut on_interval: impl FnMut(&IntervalStats),
+) -> anyhow::Result<JitterResult> {
+    let on_refused = if args.strict {
+        OnRefused::Stop
+    } else {
+        OnRefused::Degrade
+    };
+    // mlockall first (process-wide), before the threads and buffers the run needs.
+    let mlocked = match servo_rt::lock_memory() {
+        Ok(()) => true,
+        Err(e) if e.is_refusal() && !args.strict => {
+            eprintln!("servo jitter: {e} (measuring degraded)");
+            false
+        }
+        Err(e) => return Err(e.into()),
+    };
+
+    let mut builder = LatencyLogBuilder::new()
+        .interval(Duration::from_secs(1))
+        .comment(format!(
+            "servo jitter: interval {} us, cpu {}, SCHED_FIFO {}, load {}",
+            args.interval_us,
+            cpu.map_or("-".into(), |c| c.to_string()),
+            priority.map_or("-".into(), |p| p.to_string()),
+            args.load
+                .map_or("none".into(), |l| format!("{l:?}").to_lowercase())
+        ));
+    let spec = MetricSpec::latency_ns("wake_latency_ns");
+    let metric = match &args.hlog {
+        Some(p) => builder.metric_to(spec, p)?,
+        None => builder.metric(spec)?,
+    };
+    let mut sink = builder.sink();
+    let mut logger = builder.build()?;
+
+    let load = match args.load {
+        Some(kind) => {
+            let others = other_cores(cpu);
+            let n = args.load_threads.unwrap_or(others.len().max(1));
+            Some(Load::start(kind, n, &others)?)
+        }
+        None => None,
+    };
+
+    let period = Duration::from_micros(args.interval_us);
+    let duration_ns = (args.duration_s * 1e9) as u64;
+    let overruns = Arc::new(AtomicU64::new(0));
+    let overruns_rt = overruns.clone();
+    let setup = RtSetup {
+        lock_memory: false,
+        prefault_stack_bytes: 256 * 1024,
+        cpu,
+        priority,
+        on_refused,
+    };
+    let rt = std::thread::Builder::new()
+        .name("jitter-rt".into())
+        .stack_size(1024 * 1024)
+        .spawn(move || -> Result<RtReport, servo_rt::RtError> {
+            let report = setup.apply()?;
+            let end = monotonic_ns() + duration_ns;
+            let mut timer = PeriodicTimer::new(period)?;
+            // The loop: no allocation, no lock, no system call but the sleep.
+            loop {
+                let w = timer.wait()?;
+                if w.scheduled_ns > end {
+                    break;
+                }
+                sink.record(metric, w.latency_ns);
+                overruns_rt.store(timer.overruns(), Ordering::Relaxed);
+            }
+            // Back to normal before the thread ends (the pinning goes with it).
+            let _ = servo_rt::set_normal();
+            Ok(report)
+        })
+        .context("starting the measuring thread")?;
+
+    while !rt.is_finished() {
+        if let Some(stats) = logger.poll()? {
+            on_interval(&stats);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let report = rt
+        .join()
+        .map_err(|_| anyhow::anyhow!("the measuring thread panicked"))??;
+    let load_desc = load.as_ref().map(|l| (l.kind, l.threads()));
+    drop(load);
+    let summary = logger.finish()?;
+    if mlocked {
+        let _ = servo_rt::unlock_memory();
+    }
+    for r in &report.refusals {
+        eprintln!("servo jitter: {r} (measured degraded)");
+    }
+    let latency = summary
+        .metrics
+        .into_iter()
+        .next()
+        .context("no latency metric")?;
+    Ok(JitterResult {
+        latency,
+        overruns: overruns.load(Ordering::Relaxed),
+        dropped: summary.dropped,
+        cpu: report.cpu,
+        priority: if report.sched_fifo { priority } else { None },
+        rt: report,
+        mlocked,
+        interval_us: args.interval_us,
+        duration_s: args.duration_s,
+        load: load_desc,
+        hlog: args.hlog.clone(),
+    })
+}
+
+fn us(ns: f64) -> f64 {
+    (ns / 1000.0 * 1000.0).round() / 1000.0
+}
+
+fn live_line(s: &IntervalStats) -> String {
+    let m = &s.metrics[0];
+    format!(
+        "{:>6.1} s  samples {:>7}  min {:>8.1}  avg {:>8.1}  p99 {:>8.1}  max {:>8.1} us{}",
+        s.start_s + s.duration_s,
+        m.count,
+        m.min as f64 / 1000.0,
+        m.mean / 1000.0,
+        m.p99 as f64 / 1000.0,
+        m.max as f64 / 1000.0,
+        if s.dropped > 0 {
+            format!("  dropped {}", s.dropped)
+        } else {
+            String::new()
+        }
+    )
+}
+
+pub fn to_json(r: &JitterResult) -> serde_json::Value {
+    let l = &r.latency;
+    serde_json::json!({
+        "min_us": us(l.min as f64),
+        "avg_us": us(l.mean),
+        "p50_us": us(l.p50 as f64),
+        "p99_us": us(l.p99 as f64),
+        "p999_us": us(l.p999 as f64),
+        "max_us": us(l.max as f64),
+        "samples": l.count,
+        "overruns": r.overruns,
+        "dropped": r.dropped,
+        "interval_us": r.interval_us,
+        "duration_s": r.duration_s,
+        "cpu": r.cpu,
+        "priority": r.priority,
+        "mlocked": r.mlocked,
+        "load": r.load.map(|(k, n)| format!("{} x{n}", format!("{k:?}").to_lowercase())),
+        "refusals": r.rt.refusals,
+        "hlog": r.hlog.as_ref().map(|p| p.display().to_string()),
+    })
+}
+
+pub fn table(r: &JitterResult) -> String {
+    let l = &r.latency;
+    let mut s = format!(
+        "servo jitter: {} samples, interval {} us, {} s, cpu {}, {}, {}, load {}\n",
+        l.count,
+        r.interval_us,
+        r.duration_s,
+        r.cpu.map_or("not pinned".into(), |c| c.to_string()),
+        r.priority
+            .map_or("SCHED_OTHER".into(), |p| format!("SCHED_FIFO {p}")),
+        if r.mlocked { "mlocked" } else { "not mlocked" },
+        r.load.map_or("none".into(), |(k, n)| format!(
+            "{} x{n}",
+            format!("{k:?}").to_lowercase()
+        )),
+    );
+    s.push_str(&format!(
+        "{:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}\n",
+        "min us", "avg us", "p50 us", "p99 us", "p99.9 us", "max us", "overruns"
+    ));
+    s.push_str(&format!(
+        "{:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10}\n",
+        l.min as f64 / 1000.0,
+        l.mean / 1000.0,
+        l.p50 as f64 / 1000.0,
+        l.p99 as f64 / 1000.0,
+        l.p999 as f64 / 1000.0,
+        l.max as f64 / 1000.0,
+        r.overruns
+    ));
+    if r.dropped > 0 {
+        s.push_str(&format!("dropped samples: {}\n", r.dropped));
+    }
+    if let Some(p) = &r.hlog {
+        s.push_str(&format!("interval log: {}\n", p.display()));
+    }
+    s
+}
+
+/// The cores other than `cpu` this process may use.
+fn other_cores(cpu: Option<usize>) -> Vec<usize> {
+    let all: Vec<usize> =
+        (0..std::thread::available_parallelism().map_or(1, |n| n.get())).collect();
+    let others: Vec<usize> = all.iter().copied().filter(|c| Some(*c) != cpu).collect();
+    if others.is_empty() { all } else { others }
+}
+
+/// Background load threads; stopped and joined on drop.
+struct Load {
+    kind: LoadKind,
+    stop: Arc<AtomicBool>,
+    threads: Vec<std::thread::JoinHandle<()>>,
+}
+
+impl Load {
+    fn start(kind: LoadKind, n: usize, cores: &[usize]) -> anyhow::Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let mut threads = Vec::with_capacity(n);
+        for i in 0..n {
+            let stop = stop.clone();
+            let core = cores.get(i % cores.len().max(1)).copied();
+            threads.push(
+                std::thread::Builder::new()
+                    .name(format!("load-{i}"))
+                    .spawn(move || {
+                        if let Some(c) = core {
+                            let _ = servo_rt::pin_to_cpu(c);
+                        }
+                        load_loop(kind, &stop);
+                    })
+                    .context("starting a load thread")?,
+            );
+        }
+        Ok(Self {
+            kind,
+            stop,
+            threads,
+        })
+    }
+
+    fn threads(&self) -> usize {
+        self.threads.len()
+    }
+}
+
+impl Drop for Load {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+fn load_loop(kind: LoadKind, stop: &AtomicBool) {
+    let mut buf = if matches!(kind, LoadKind::Memory | LoadKind::Mixed) {
+        vec![0u8; 64 << 20]
+    } else {
+        Vec::new()
+    };
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    let mut phase = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        let k = match kind {
+            LoadKind::Mixed => {
+                [LoadKind::Cpu, LoadKind::Memory, LoadKind::Syscall][(phase % 3) as usize]
+            }
+            k => k,
+        };
+        let until = monotonic_ns() + 10_000_000;
+        while monotonic_ns() < until {
+            match k {
+                LoadKind::Cpu | LoadKind::Mixed => {
+                    for _ in 0..1000 {
+                        x ^= x << 13;
+                        x ^= x >> 7;
+                        x ^= x << 17;
+                    }
+                }
+                LoadKind::Memory => {
+                    for i in (0..buf.len()).step_by(64).take(16384) {
+                        let j = (i + (x as usize & 0xfff_ffc0)) % buf.len();
+                        buf[j] = buf[j].wrapping_add(1);
+                    }
+                    x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+                }
+                LoadKind::Syscall => {
+                    for _ in 0..100 {
+                        let _ = std::hint::black_box(std::fs::metadata("/"));
+                    }
+                }
+            }
+        }
+        phase += 1;
+    }
+    std::hint::black_box((x, &buf));
+}

@@ -1,0 +1,75 @@
+//! `servo jitter` end to end: a short run prints the JSON keys the issue names, consistent
+//! with each other, and its interval log reads back with the same sample count.
+
+use std::process::Command;
+
+fn servo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_servo"))
+}
+
+#[test]
+fn a_short_run_prints_consistent_json_and_writes_its_log() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let hlog = dir.path().join("wake.hlog");
+    let out = servo()
+        .args([
+            "jitter",
+            "--duration-s",
+            "0.3",
+            "--interval-us",
+            "1000",
+            "--json",
+            "--quiet",
+            "--hlog",
+        ])
+        .arg(&hlog)
+        .output()
+        .expect("run servo jitter");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "servo jitter failed: {stderr}");
+    if !stderr.is_empty() {
+        eprintln!("servo jitter said (degraded runs are fine here): {stderr}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("stdout is one JSON object");
+    let get = |k: &str| {
+        v[k].as_f64()
+            .unwrap_or_else(|| panic!("key {k} missing or not a number in {v}"))
+    };
+    let (min, avg, p50, p99, p999, max) = (
+        get("min_us"),
+        get("avg_us"),
+        get("p50_us"),
+        get("p99_us"),
+        get("p999_us"),
+        get("max_us"),
+    );
+    assert!(
+        min <= p50 && p50 <= p99 && p99 <= p999 && p999 <= max,
+        "percentiles out of order: {v}"
+    );
+    assert!(min <= avg && avg <= max, "{v}");
+    let samples = v["samples"].as_u64().expect("samples");
+    let overruns = v["overruns"].as_u64().expect("overruns");
+    // 300 periods of 1 ms; each overrun skips a period.
+    assert!(
+        samples + overruns >= 250 && samples + overruns <= 301,
+        "{samples} samples + {overruns} overruns in 0.3 s"
+    );
+    let log = servo_latency::read_log(&hlog).expect("the interval log reads back");
+    assert_eq!(log.total(None).expect("intervals").len(), samples);
+}
+
+#[test]
+fn bad_arguments_are_named() {
+    let out = servo()
+        .args(["jitter", "--interval-us", "0"])
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--interval-us 0: expected 1 to 10000000 microseconds"),
+        "{err}"
+    );
+}
