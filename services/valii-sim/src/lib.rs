@@ -1,1 +1,15 @@
-//! Placeholder while the crate is written.
+//! valii-sim: a stand-in for the VAL II controller and the PUMA 560 arm, for running and testing
+//! the whole system without the robot.
+//!
+//! The core ([`controller::Valii`]: link, ALTER state machine, wire model, terminal, arm) is
+//! driven by a clock the caller passes in, so tests run it without real time; the binary
+//! (`src/main.rs`) is a thin shell that adds the pseudo-terminal or serial port, the
+//! absolute-deadline 28 ms loop and the iceoryx2 robot-state publisher.
+
+pub mod arm;
+pub mod controller;
+pub mod kinematics;
+pub mod pty;
+pub mod wire;
+
+pub use controller::{AlterPhase, SimCounters, SimSettings, Valii};

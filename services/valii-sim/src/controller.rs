@@ -1,0 +1,717 @@
+//! The simulated VAL II controller: the controller's end of the DDCMP link, the ALTER state
+//! machine (timing master, deadline, miss policy, limits, ALT_ERR), the terminal channel
+//! (`WHERE`, `STATUS`, `ALTER`, `ALTOFF`, `HELP`) and the arm, driven by a clock the caller
+//! passes in (CLOCK_MONOTONIC ns in the binary, any counter in tests).
+//!
+//! Protocol: see docs/ALTER.md. At tick k (time t_k) the controller first judges the reply to
+//! request k-1: it must have arrived completely by t_k - margin (arrival as the wire model
+//! computes it); then it advances the path, then it sends ALT_REQ k. Late replies are
+//! discarded and counted, never applied to a later tick.
+//!
+//! Runs in the simulator's tick: no allocation after [`Valii::new`], no blocking, no panic.
+
+use nalgebra::Vector3;
+use servo_config::link::{AlterFrame, AlterProfile, AlterStart, TimingMaster};
+use servo_config::simulator::SimulatorSection;
+use servo_link::alter::{self, AltData, AltReq, AppMsg};
+use servo_link::{Ddcmp, DdcmpConfig, FrameSink, LinkEvent, LinkState, Units};
+
+use crate::arm::{Arm, Limits, Refusal};
+use crate::kinematics::{self, IkError};
+use crate::wire::{TxFaults, WireTx};
+
+/// ALTER as the controller runs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AlterPhase {
+    /// Not started (waiting for the link or for the terminal command).
+    Off,
+    On,
+    /// Ended: 0 cleanly, otherwise the ALT_ERR code.
+    Ended {
+        code: u16,
+    },
+}
+
+/// Counters the simulator reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SimCounters {
+    pub ticks: u64,
+    pub requests: u64,
+    /// Replies applied on time.
+    pub applied: u64,
+    /// Ticks whose reply did not arrive in time (late ones included).
+    pub missed: u64,
+    /// Replies that arrived after their deadline (discarded).
+    pub late: u64,
+    pub clipped: u64,
+    pub duplicates: u64,
+    pub protocol_errors: u64,
+    pub alter_starts: u64,
+    pub alter_ends: u64,
+    pub alt_err_sent: u64,
+    pub stalled_ticks: u64,
+    pub terminal_commands: u64,
+}
+
+/// Simulator settings the core needs (from the profile and the simulator section).
+#[derive(Debug, Clone)]
+pub struct SimSettings {
+    pub profile: AlterProfile,
+    pub sim: SimulatorSection,
+    /// Seed of the fault generator.
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Incoming {
+    Up,
+    Restarted,
+    Data(AltData),
+    Off,
+    BadAlter,
+    Terminal,
+}
+
+const MAX_IN: usize = 16;
+const LINE: usize = 256;
+const OUT: usize = 2048;
+
+/// The simulated controller.
+pub struct Valii {
+    profile: AlterProfile,
+    sim: SimulatorSection,
+    units: Units,
+    limits: Limits,
+    tick_ns: u64,
+    margin_ns: u64,
+    byte_ns: u64,
+    ddcmp: Ddcmp,
+    tx: WireTx,
+    rx_free: u64,
+    arm: Arm,
+    phase: AlterPhase,
+    start_pending: bool,
+    pending_err: Option<u16>,
+    tick_no: u16,
+    alter_ticks: u32,
+    /// ALTER ticks since ALTER first started (never reset): the fault schedule's clock.
+    fault_ticks: u32,
+    requested: Option<u16>,
+    reply: Option<(u16, [i16; 6], u64)>,
+    latest_host: Option<([i16; 6], u64)>,
+    misses: u16,
+    status_next: u8,
+    stall_left: u32,
+    last_tick: Option<u64>,
+    counters: SimCounters,
+    incoming: [Option<Incoming>; MAX_IN],
+    line: [u8; LINE],
+    line_len: usize,
+    out: Box<[u8]>,
+}
+
+impl std::fmt::Debug for Valii {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Valii")
+            .field("phase", &self.phase)
+            .field("link", &self.ddcmp.state())
+            .finish_non_exhaustive()
+    }
+}
+
+fn ns(ms: f64) -> u64 {
+    if ms.is_finite() && ms > 0.0 {
+        (ms * 1e6) as u64
+    } else {
+        0
+    }
+}
+
+impl Valii {
+    pub fn new(s: &SimSettings) -> Result<Self, IkError> {
+        let p = &s.profile;
+        let f = &s.sim.faults;
+        let arm = Arm::new(s.sim.start_joints_deg, s.sim.move_m, s.sim.move_duration_s)?;
+        Ok(Self {
+            units: Units::from_profile(p),
+            limits: Limits {
+                max_step_m: p.max_step_mm * 1e-3,
+                max_step_rad: p.max_step_deg.to_radians(),
+                max_total_m: p.max_total_mm * 1e-3,
+                max_total_rad: p.max_total_deg.to_radians(),
+            },
+            tick_ns: ns(p.tick_ms),
+            margin_ns: ns(p.deadline_margin_ms),
+            byte_ns: servo_link::wire::byte_time_ns(p.baud, 1),
+            ddcmp: Ddcmp::new(DdcmpConfig::from_profile(p)),
+            tx: WireTx::new(
+                p.baud,
+                s.sim.model_wire_time,
+                TxFaults {
+                    corrupt_p: f.corrupt_byte_probability,
+                    drop_p: f.drop_byte_probability,
+                    delay_ns: ns(f.delay_ms),
+                },
+                s.seed,
+            ),
+            rx_free: 0,
+            arm,
+            phase: AlterPhase::Off,
+            start_pending: false,
+            pending_err: None,
+            tick_no: 0,
+            alter_ticks: 0,
+            fault_ticks: 0,
+            requested: None,
+            reply: None,
+            latest_host: None,
+            misses: 0,
+            status_next: 0,
+            stall_left: 0,
+            last_tick: None,
+            counters: SimCounters::default(),
+            incoming: [None; MAX_IN],
+            line: [0; LINE],
+            line_len: 0,
+            out: vec![0u8; OUT].into_boxed_slice(),
+            profile: p.clone(),
+            sim: s.sim.clone(),
+        })
+    }
+
+    /// Starts the link (STRT) at `now`.
+    pub fn start(&mut self, now: u64) {
+        let _ = self.ddcmp.start(now, &mut self.tx);
+    }
+
+    pub fn phase(&self) -> AlterPhase {
+        self.phase
+    }
+    pub fn link_state(&self) -> LinkState {
+        self.ddcmp.state()
+    }
+    pub fn counters(&self) -> SimCounters {
+        self.counters
+    }
+    pub fn link_counters(&self) -> servo_link::LinkCounters {
+        self.ddcmp.counters()
+    }
+    pub fn arm(&self) -> &Arm {
+        &self.arm
+    }
+    pub fn tick_number(&self) -> u16 {
+        self.tick_no
+    }
+    pub fn consecutive_misses(&self) -> u16 {
+        self.misses
+    }
+    pub fn wire(&self) -> &WireTx {
+        &self.tx
+    }
+
+    /// Bytes the wire has delivered by `now`, to be written to the port.
+    pub fn take_output(&mut self, now: u64, out: &mut [u8]) -> usize {
+        self.tx.take_ready(now, out)
+    }
+
+    /// The earliest time something is due other than the next tick.
+    pub fn next_wakeup(&self) -> u64 {
+        self.tx
+            .next_ready()
+            .unwrap_or(u64::MAX)
+            .min(self.ddcmp.next_timer())
+    }
+
+    /// Link timers.
+    pub fn service(&mut self, now: u64) {
+        let _ = self.ddcmp.poll_timers(now, &mut self.tx);
+    }
+
+    /// Bytes read from the port at `now`. With the wire model each byte arrives one byte time
+    /// after the previous one (at the earliest when it was read).
+    pub fn on_bytes(&mut self, now: u64, bytes: &[u8]) {
+        for b in bytes {
+            let arrival = if self.sim.model_wire_time {
+                now.max(self.rx_free) + self.byte_ns
+            } else {
+                now
+            };
+            self.rx_free = arrival;
+            self.feed(arrival, std::slice::from_ref(b));
+        }
+    }
+
+    fn feed(&mut self, t: u64, bytes: &[u8]) {
+        let Self {
+            ddcmp,
+            tx,
+            incoming,
+            line,
+            line_len,
+            counters,
+            ..
+        } = self;
+        let mut k = 0;
+        let mut push = |i: Incoming| {
+            if k < MAX_IN {
+                incoming[k] = Some(i);
+                k += 1;
+            }
+        };
+        let _ = ddcmp.receive(t, bytes, tx, |ev| match ev {
+            LinkEvent::Up => push(Incoming::Up),
+            LinkEvent::Restarted => push(Incoming::Restarted),
+            LinkEvent::Data(p) => match alter::decode(p) {
+                Ok(AppMsg::Data(d)) => push(Incoming::Data(d)),
+                Ok(AppMsg::Off) => push(Incoming::Off),
+                Ok(AppMsg::Terminal(text)) => {
+                    for &c in text {
+                        if *line_len < LINE {
+                            line[*line_len] = c;
+                            *line_len += 1;
+                        }
+                    }
+                    push(Incoming::Terminal)
+                }
+                Ok(AppMsg::Req(_) | AppMsg::Err { .. }) | Err(_) => {
+                    counters.protocol_errors += 1;
+                    push(Incoming::BadAlter)
+                }
+            },
+        });
+        for i in 0..k {
+            if let Some(ev) = self.incoming[i].take() {
+                self.handle(t, ev);
+            }
+        }
+    }
+
+    fn handle(&mut self, t: u64, ev: Incoming) {
+        match ev {
+            Incoming::Up => {
+                if let Some(code) = self.pending_err.take() {
+                    self.send_err(t, code);
+                }
+                if self.profile.start == AlterStart::LinkUp && self.phase != AlterPhase::On {
+                    self.start_pending = true;
+                }
+            }
+            Incoming::Restarted => self.link_lost(),
+            Incoming::Data(d) => self.on_alt_data(t, d),
+            Incoming::Off => {
+                if self.phase == AlterPhase::On {
+                    self.end_clean(t);
+                }
+            }
+            Incoming::BadAlter => {
+                if self.phase == AlterPhase::On {
+                    self.end_error(t, alter::ERR_PROTOCOL);
+                }
+            }
+            Incoming::Terminal => self.terminal(t),
+        }
+    }
+
+    fn deadline_of(&self, tick: u16) -> Option<u64> {
+        // Only the outstanding request's deadline is known exactly.
+        let last = self.last_tick?;
+        (self.requested == Some(tick)).then(|| last + self.tick_ns - self.margin_ns)
+    }
+
+    fn on_alt_data(&mut self, t: u64, d: AltData) {
+        if self.phase != AlterPhase::On {
+            self.counters.late += 1;
+            return;
+        }
+        if self.profile.timing_master == TimingMaster::Host {
+            self.latest_host = Some((d.counts, t));
+            return;
+        }
+        match self.deadline_of(d.tick) {
+            Some(deadline) if t <= deadline => {
+                if self.reply.is_some_and(|r| r.0 == d.tick) {
+                    self.counters.duplicates += 1;
+                } else {
+                    self.reply = Some((d.tick, d.counts, t));
+                }
+            }
+            // After its deadline, or for an older request: late, discarded.
+            _ => self.counters.late += 1,
+        }
+    }
+
+    fn send_app(&mut self, t: u64, data: &[u8]) {
+        let _ = self.ddcmp.send_data(t, data, &mut self.tx);
+    }
+
+    fn send_err(&mut self, t: u64, code: u16) {
+        if self.ddcmp.is_running() {
+            self.counters.alt_err_sent += 1;
+            self.send_app(t, &alter::encode_err(code));
+        } else {
+            self.pending_err = Some(code);
+        }
+    }
+
+    fn mode(&self) -> u8 {
+        let mut m = 0;
+        if self.profile.cumulative {
+            m |= alter::MODE_CUMULATIVE;
+        }
+        if self.profile.frame == AlterFrame::World {
+            m |= alter::MODE_WORLD;
+        }
+        m
+    }
+
+    fn begin(&mut self) {
+        self.phase = AlterPhase::On;
+        self.start_pending = false;
+        self.misses = 0;
+        self.status_next = 0;
+        self.alter_ticks = 0;
+        self.requested = None;
+        self.reply = None;
+        self.latest_host = None;
+        self.counters.alter_starts += 1;
+        self.arm.set_path_running(true);
+    }
+
+    fn finish(&mut self, code: u16) {
+        self.phase = AlterPhase::Ended { code };
+        self.requested = None;
+        self.reply = None;
+        self.counters.alter_ends += 1;
+        self.arm.freeze();
+    }
+
+    /// Ends ALTER cleanly: a last request with the ending bit, no reply expected.
+    pub fn end_clean(&mut self, t: u64) {
+        if self.phase != AlterPhase::On {
+            return;
+        }
+        let req = AltReq {
+            tick: self.tick_no,
+            mode: self.mode(),
+            status: self.status_next | alter::STATUS_ENDING,
+            misses: self.misses,
+        };
+        if self.ddcmp.is_running() {
+            self.send_app(t, &req.encode());
+        }
+        self.finish(0);
+    }
+
+    fn end_error(&mut self, t: u64, code: u16) {
+        self.finish(code);
+        self.send_err(t, code);
+    }
+
+    fn link_lost(&mut self) {
+        if self.phase == AlterPhase::On {
+            self.finish(alter::ERR_LINK_LOST);
+            self.pending_err = Some(alter::ERR_LINK_LOST);
+        }
+    }
+
+    /// Restarts the link from this end (a STRT in the middle of ALTER).
+    pub fn restart_link(&mut self, now: u64) {
+        self.link_lost();
+        let _ = self.ddcmp.start(now, &mut self.tx);
+    }
+
+    fn apply_counts(&mut self, t: u64, counts: &[i16; 6]) {
+        let v = self.units.to_mm_deg(counts);
+        let dp = Vector3::new(v[0], v[1], v[2]) * 1e-3;
+        let dr = Vector3::new(v[3].to_radians(), v[4].to_radians(), v[5].to_radians());
+        match self.arm.apply(
+            dp,
+            dr,
+            self.profile.cumulative,
+            self.profile.frame,
+            &self.limits,
+        ) {
+            Ok(clipped) => {
+                self.counters.applied += 1;
+                if clipped {
+                    self.counters.clipped += 1;
+                    self.status_next |= alter::STATUS_CLIPPED;
+                }
+            }
+            Err(Refusal::TotalLimit | Refusal::Kinematics(_)) => {
+                self.end_error(t, alter::ERR_LIMIT)
+            }
+        }
+    }
+
+    fn miss(&mut self, t: u64) {
+        self.counters.missed += 1;
+        self.misses = self.misses.saturating_add(1);
+        self.status_next |= alter::STATUS_PREV_MISSED;
+        if u32::from(self.misses) >= self.profile.max_consecutive_misses {
+            self.end_error(t, alter::ERR_DEADLINE);
+        }
+    }
+
+    /// One trajectory cycle starting at `t` (the scheduled tick time).
+    pub fn tick(&mut self, t: u64) {
+        self.counters.ticks += 1;
+        let dt_s = match self.last_tick {
+            Some(prev) => (t.saturating_sub(prev)) as f64 * 1e-9,
+            None => self.tick_ns as f64 * 1e-9,
+        };
+        self.arm.integrate(dt_s, self.sim.arm_step_ms * 1e-3);
+        let deadline = t.saturating_sub(self.margin_ns);
+        if self.phase == AlterPhase::On && self.stall_left == 0 {
+            match self.profile.timing_master {
+                TimingMaster::Controller => {
+                    if let Some(k) = self.requested {
+                        match self.reply.take() {
+                            Some((tick, counts, at)) if tick == k && at <= deadline => {
+                                self.misses = 0;
+                                self.apply_counts(t, &counts);
+                            }
+                            _ => self.miss(t),
+                        }
+                    }
+                }
+                TimingMaster::Host => match self.latest_host.take() {
+                    Some((counts, at)) if at <= deadline => {
+                        self.misses = 0;
+                        self.apply_counts(t, &counts);
+                    }
+                    other => {
+                        self.latest_host = other;
+                        if self.alter_ticks > 0 {
+                            self.miss(t);
+                        }
+                    }
+                },
+            }
+        }
+        self.requested = None;
+        self.reply = None;
+        if self.phase == AlterPhase::On {
+            if let Err(_e) = self.arm.advance_path(dt_s, self.profile.frame) {
+                self.end_error(t, alter::ERR_LIMIT);
+            }
+        }
+        if self.start_pending && self.ddcmp.is_running() && self.phase != AlterPhase::On {
+            self.begin();
+        }
+        self.last_tick = Some(t);
+        if self.phase != AlterPhase::On {
+            return;
+        }
+        // Faults at ALTER tick indices.
+        let idx = self.fault_ticks;
+        self.fault_ticks += 1;
+        self.alter_ticks += 1;
+        if self.sim.faults.restart_at_ticks.contains(&idx) {
+            self.restart_link(t);
+            return;
+        }
+        if self.sim.faults.stall_at_ticks.contains(&idx) {
+            self.stall_left = self.sim.faults.stall_ticks;
+        }
+        if self.stall_left > 0 {
+            self.stall_left -= 1;
+            self.counters.stalled_ticks += 1;
+            return;
+        }
+        if self.profile.timing_master == TimingMaster::Controller && self.ddcmp.is_running() {
+            self.tick_no = self.tick_no.wrapping_add(1);
+            let mut status = self.status_next;
+            if self.arm.moving() {
+                status |= alter::STATUS_MOTION;
+            }
+            let req = AltReq {
+                tick: self.tick_no,
+                mode: self.mode(),
+                status,
+                misses: self.misses,
+            };
+            self.status_next = 0;
+            let _ = self.ddcmp.send_data(t, &req.encode(), &mut self.tx);
+            self.requested = Some(self.tick_no);
+            self.counters.requests += 1;
+        }
+    }
+
+    fn terminal(&mut self, t: u64) {
+        while let Some(end) = self.line[..self.line_len]
+            .iter()
+            .position(|&c| c == b'\r' || c == b'\n')
+        {
+            let mut cmd = [0u8; LINE];
+            let n = end.min(LINE);
+            cmd[..n].copy_from_slice(&self.line[..n]);
+            self.line.copy_within(end + 1..self.line_len, 0);
+            self.line_len -= end + 1;
+            let text = core::str::from_utf8(&cmd[..n]).unwrap_or("").trim();
+            if text.is_empty() {
+                continue;
+            }
+            self.counters.terminal_commands += 1;
+            self.command(t, text);
+        }
+        if self.line_len == LINE {
+            self.line_len = 0;
+        }
+    }
+
+    fn command(&mut self, t: u64, text: &str) {
+        let mut w = Writer {
+            buf: &mut self.out,
+            len: 1,
+        };
+        w.buf[0] = alter::CHANNEL_TERMINAL;
+        let word = text.split_whitespace().next().unwrap_or("");
+        let mut start = false;
+        let mut stop = false;
+        if word.eq_ignore_ascii_case("WHERE") {
+            let m = self.arm.measured();
+            let p = m.translation.vector * 1000.0;
+            let oat = kinematics::oat_deg(&m.rotation);
+            let q = self.arm.joints().map(f64::to_degrees);
+            w.put("X/JT1 Y/JT2 Z/JT3 O/JT4 A/JT5 T/JT6\r\n");
+            w.num6(&[p.x, p.y, p.z, oat[0], oat[1], oat[2]]);
+            w.num6(&q);
+        } else if word.eq_ignore_ascii_case("STATUS") {
+            let c = self.counters;
+            let (acc_p, acc_r) = self.arm.accumulated();
+            w.put("ALTER ");
+            match self.phase {
+                AlterPhase::Off => w.put("OFF"),
+                AlterPhase::On => w.put("ON"),
+                AlterPhase::Ended { code } => {
+                    w.put("ENDED code=");
+                    w.int(code as i64);
+                }
+            }
+            w.put(" tick=");
+            w.int(self.tick_no as i64);
+            for (k, v) in [
+                (" requests=", c.requests),
+                (" applied=", c.applied),
+                (" missed=", c.missed),
+                (" late=", c.late),
+                (" clipped=", c.clipped),
+                (" consecutive=", self.misses as u64),
+                (" restarts=", self.ddcmp.counters().link_restarts),
+                (" crc_errors=", self.ddcmp.counters().crc_errors()),
+            ] {
+                w.put(k);
+                w.int(v as i64);
+            }
+            w.put(" acc_mm=");
+            w.fixed(acc_p.norm() * 1000.0);
+            w.put(" acc_deg=");
+            w.fixed(acc_r.to_degrees());
+            w.put("\r\n");
+        } else if word.eq_ignore_ascii_case("ALTER") || word.eq_ignore_ascii_case("ALTON") {
+            if self.phase == AlterPhase::On {
+                w.put("ALTER already on\r\n");
+            } else {
+                start = true;
+                w.put("ALTER starting\r\n");
+            }
+        } else if word.eq_ignore_ascii_case("ALTOFF") {
+            stop = true;
+            w.put("ALTER off\r\n");
+        } else if word.eq_ignore_ascii_case("HELP") {
+            w.put("WHERE STATUS ALTER ALTOFF HELP\r\n");
+        } else {
+            w.put("*Unknown command*\r\n");
+        }
+        let len = w.len;
+        if start {
+            self.start_pending = true;
+        }
+        if stop {
+            self.end_clean(t);
+        }
+        let mut msg = [0u8; OUT];
+        msg[..len].copy_from_slice(&self.out[..len]);
+        let mut off = 1;
+        // Split long answers into messages of at most 512 bytes, each with the channel byte.
+        while off < len {
+            let n = (len - off).min(500);
+            let mut chunk = [0u8; 512];
+            chunk[0] = alter::CHANNEL_TERMINAL;
+            chunk[1..1 + n].copy_from_slice(&msg[off..off + n]);
+            self.send_app(t, &chunk[..1 + n]);
+            off += n;
+        }
+    }
+}
+
+/// Formats text into a fixed buffer without allocating (what does not fit is cut).
+struct Writer<'a> {
+    buf: &'a mut [u8],
+    len: usize,
+}
+
+impl Writer<'_> {
+    fn put(&mut self, s: &str) {
+        let n = s.len().min(self.buf.len() - self.len);
+        self.buf[self.len..self.len + n].copy_from_slice(&s.as_bytes()[..n]);
+        self.len += n;
+    }
+    fn int(&mut self, v: i64) {
+        let mut tmp = [0u8; 24];
+        let mut i = tmp.len();
+        let neg = v < 0;
+        let mut u = v.unsigned_abs();
+        loop {
+            i -= 1;
+            tmp[i] = b'0' + (u % 10) as u8;
+            u /= 10;
+            if u == 0 {
+                break;
+            }
+        }
+        if neg {
+            i -= 1;
+            tmp[i] = b'-';
+        }
+        self.put(core::str::from_utf8(&tmp[i..]).unwrap_or("?"));
+    }
+    /// Three decimals.
+    fn fixed(&mut self, v: f64) {
+        if !v.is_finite() {
+            self.put("nan");
+            return;
+        }
+        let m = (v * 1000.0).round() as i64;
+        if m < 0 {
+            self.put("-");
+        }
+        let a = m.unsigned_abs();
+        self.int((a / 1000) as i64);
+        self.put(".");
+        let frac = a % 1000;
+        if frac < 100 {
+            self.put("0");
+        }
+        if frac < 10 {
+            self.put("0");
+        }
+        self.int(frac as i64);
+    }
+    fn num6(&mut self, v: &[f64; 6]) {
+        for (i, x) in v.iter().enumerate() {
+            if i > 0 {
+                self.put(" ");
+            }
+            self.fixed(*x);
+        }
+        self.put("\r\n");
+    }
+}
+
+impl FrameSink for Valii {
+    fn send(&mut self, now: u64, frame: &[u8]) -> Result<(), servo_link::LinkError> {
+        self.tx.send(now, frame)
+    }
+}

@@ -1,0 +1,308 @@
+//! The simulator core against the host's protocol logic, in memory, on a simulated clock: no
+//! real time, no pty. Covers start-up, corrections applied, the 9600-baud budget, a slow host,
+//! ALTER ended by either side, the limit, and a link restart.
+
+use servo_config::SystemConfig;
+use servo_link::alter;
+use servo_link::{Correction, Event, HostLink};
+use valii_sim::{AlterPhase, SimSettings, Valii};
+
+const MS: u64 = 1_000_000;
+
+struct Harness {
+    sim: Valii,
+    host: HostLink,
+    t: u64,
+    next_tick: u64,
+    tick_ns: u64,
+    /// Replies due: (time, tick).
+    due: Vec<(u64, u16)>,
+    events: Vec<Event>,
+    buf: Vec<u8>,
+}
+
+fn settings(edit: impl FnOnce(&mut SimSettings)) -> SimSettings {
+    let cfg = SystemConfig::embedded();
+    let mut s = SimSettings {
+        profile: cfg.link.profile.clone(),
+        sim: cfg.simulator.clone(),
+        seed: 1,
+    };
+    edit(&mut s);
+    s
+}
+
+impl Harness {
+    fn new(s: SimSettings) -> Self {
+        let mut sim = Valii::new(&s).unwrap();
+        let mut host = HostLink::new(&s.profile);
+        let t = 1_000 * MS;
+        sim.start(t);
+        host.start(t).unwrap();
+        Self {
+            sim,
+            host,
+            t,
+            next_tick: t,
+            tick_ns: (s.profile.tick_ms * 1e6) as u64,
+            due: vec![],
+            events: vec![],
+            buf: vec![0; 4096],
+        }
+    }
+
+    /// Runs for `dur_ns`; the host answers each request `delay_ns` after it arrives with
+    /// `correction(tick)` (None: no reply).
+    fn run(
+        &mut self,
+        dur_ns: u64,
+        delay_ns: u64,
+        mut correction: impl FnMut(u16) -> Option<Correction>,
+    ) {
+        let end = self.t + dur_ns;
+        while self.t < end {
+            self.t += MS / 4;
+            let t = self.t;
+            while self.next_tick <= t {
+                self.sim.tick(self.next_tick);
+                self.next_tick += self.tick_ns;
+            }
+            self.sim.service(t);
+            let n = self.sim.take_output(t, &mut self.buf);
+            if n > 0 {
+                let bytes = self.buf[..n].to_vec();
+                self.host.on_bytes(t, &bytes).unwrap();
+            }
+            self.host.poll_timers(t).unwrap();
+            while let Some(e) = self.host.poll_event() {
+                if let Event::Request { tick, .. } = e {
+                    self.due.push((t + delay_ns, tick));
+                }
+                self.events.push(e);
+            }
+            let ready: Vec<(u64, u16)> = self.due.iter().copied().filter(|d| d.0 <= t).collect();
+            self.due.retain(|d| d.0 > t);
+            for (_, tick) in ready {
+                if let Some(c) = correction(tick) {
+                    self.host.reply(t, tick, &c).unwrap();
+                }
+            }
+            let out = self.host.tx_pending().to_vec();
+            if !out.is_empty() {
+                self.host.consume_tx(out.len());
+                self.sim.on_bytes(t, &out);
+            }
+        }
+    }
+
+    fn ended_with(&self, code: u16) -> bool {
+        self.events.contains(&Event::AlterEnded { code })
+    }
+}
+
+#[test]
+fn corrections_are_applied_every_tick_at_19200() {
+    let mut h = Harness::new(settings(|_| {}));
+    let x0 = h.sim.arm().measured().translation.vector.x;
+    // 0.1 mm per tick in x for 100 requests.
+    let mut sent = 0;
+    h.run(3_500 * MS, MS / 2, |_| {
+        sent += 1;
+        Some(if sent <= 100 {
+            Correction::from_mm_deg([0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+        } else {
+            Correction::ZERO
+        })
+    });
+    let c = h.sim.counters();
+    assert!(c.requests > 100, "{c:?}");
+    assert_eq!(c.missed, 0, "{c:?}");
+    assert_eq!(c.late, 0, "{c:?}");
+    assert_eq!(h.sim.phase(), AlterPhase::On);
+    let dx = h.sim.arm().measured().translation.vector.x - x0;
+    assert!((dx - 0.010).abs() < 1e-6, "moved {dx} m");
+    let hc = h.host.counters();
+    assert_eq!(hc.crc_errors, 0);
+    assert_eq!(hc.missed_reported, 0);
+    assert_eq!(hc.late_replies, 0, "{hc:?}");
+}
+
+#[test]
+fn at_9600_baud_the_exchange_does_not_fit_and_misses_end_alter() {
+    let mut h = Harness::new(settings(|s| s.profile.baud = 9600));
+    h.run(1_000 * MS, 0, |_| Some(Correction::ZERO));
+    let c = h.sim.counters();
+    assert!(c.missed >= 3 && c.late >= 3, "{c:?}");
+    assert_eq!(c.applied, 0);
+    assert_eq!(
+        h.sim.phase(),
+        AlterPhase::Ended {
+            code: alter::ERR_DEADLINE
+        }
+    );
+    assert!(h.ended_with(alter::ERR_DEADLINE), "{:?}", h.events);
+}
+
+#[test]
+fn a_slow_host_is_late() {
+    let mut h = Harness::new(settings(|_| {}));
+    // 19200 baud: a reply started 8 ms after the request arrives ends after the deadline.
+    h.run(1_000 * MS, 8 * MS, |_| Some(Correction::ZERO));
+    let c = h.sim.counters();
+    assert!(c.late >= 3, "{c:?}");
+    assert!(h.ended_with(alter::ERR_DEADLINE));
+    assert!(h.host.counters().late_replies >= 3);
+}
+
+#[test]
+fn a_single_missing_reply_is_a_miss_not_an_end() {
+    let mut h = Harness::new(settings(|_| {}));
+    let mut n = 0;
+    h.run(1_000 * MS, MS, |_| {
+        n += 1;
+        (n != 5).then_some(Correction::ZERO)
+    });
+    let c = h.sim.counters();
+    assert_eq!(c.missed, 1, "{c:?}");
+    assert_eq!(h.sim.phase(), AlterPhase::On);
+    assert_eq!(h.host.counters().missed_reported, 1);
+}
+
+#[test]
+fn host_ends_alter_with_alt_off() {
+    let mut h = Harness::new(settings(|_| {}));
+    h.run(300 * MS, MS, |_| Some(Correction::ZERO));
+    h.host.end_alter(h.t).unwrap();
+    h.run(200 * MS, MS, |_| Some(Correction::ZERO));
+    assert_eq!(h.sim.phase(), AlterPhase::Ended { code: 0 });
+    assert!(h.ended_with(0), "{:?}", h.events);
+}
+
+#[test]
+fn controller_ends_alter_with_the_ending_bit() {
+    let mut h = Harness::new(settings(|_| {}));
+    h.run(300 * MS, MS, |_| Some(Correction::ZERO));
+    let t = h.t;
+    h.sim.end_clean(t);
+    h.run(100 * MS, MS, |_| Some(Correction::ZERO));
+    assert!(h.ended_with(0));
+    assert_eq!(h.sim.counters().missed, 0);
+}
+
+#[test]
+fn accumulated_limit_ends_alter_with_alt_err_2() {
+    let mut h = Harness::new(settings(|s| s.profile.max_total_mm = 5.0));
+    h.run(2_000 * MS, MS, |_| {
+        Some(Correction::from_mm_deg([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    });
+    assert_eq!(
+        h.sim.phase(),
+        AlterPhase::Ended {
+            code: alter::ERR_LIMIT
+        }
+    );
+    assert!(h.ended_with(alter::ERR_LIMIT));
+    assert_eq!(h.sim.counters().applied, 5);
+}
+
+#[test]
+fn clipped_corrections_are_reported() {
+    let mut h = Harness::new(settings(|_| {}));
+    let mut n = 0;
+    h.run(500 * MS, MS, |_| {
+        n += 1;
+        Some(if n == 2 {
+            Correction::from_mm_deg([5.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        } else {
+            Correction::ZERO
+        })
+    });
+    assert_eq!(h.sim.counters().clipped, 1);
+    assert_eq!(h.host.counters().clipped_reported, 1);
+    assert!((h.sim.arm().accumulated().0.x - 0.002).abs() < 1e-9);
+}
+
+#[test]
+fn link_restart_ends_alter_and_it_starts_again() {
+    let mut h = Harness::new(settings(|s| s.sim.faults.restart_at_ticks = vec![10]));
+    h.run(2_000 * MS, MS, |_| Some(Correction::ZERO));
+    assert!(h.events.contains(&Event::LinkRestarted), "{:?}", h.events);
+    assert!(h.ended_with(alter::ERR_LINK_LOST), "{:?}", h.events);
+    assert_eq!(h.sim.phase(), AlterPhase::On);
+    assert_eq!(h.sim.counters().alter_starts, 2);
+    assert_eq!(h.host.counters().link_restarts, 1);
+    let last_req = h
+        .events
+        .iter()
+        .rposition(|e| matches!(e, Event::Request { .. }))
+        .unwrap();
+    let restart = h
+        .events
+        .iter()
+        .position(|e| *e == Event::LinkRestarted)
+        .unwrap();
+    assert!(last_req > restart);
+}
+
+#[test]
+fn corrupted_bytes_cost_cycles_but_the_link_survives() {
+    let mut h = Harness::new(settings(|s| {
+        s.sim.faults.corrupt_byte_probability = 0.002;
+        s.profile.max_consecutive_misses = 1000;
+    }));
+    h.run(10_000 * MS, MS, |_| Some(Correction::ZERO));
+    let hc = h.host.counters();
+    assert!(hc.crc_errors > 0, "{hc:?}");
+    assert!(h.sim.counters().applied > 250, "{:?}", h.sim.counters());
+    assert_eq!(h.sim.phase(), AlterPhase::On);
+}
+
+#[test]
+fn stall_pauses_requests() {
+    let mut h = Harness::new(settings(|s| {
+        s.sim.faults.stall_at_ticks = vec![5];
+        s.sim.faults.stall_ticks = 10;
+    }));
+    h.run(1_000 * MS, MS, |_| Some(Correction::ZERO));
+    let c = h.sim.counters();
+    assert_eq!(c.stalled_ticks, 10);
+    assert_eq!(c.missed, 0, "{c:?}");
+    assert_eq!(h.sim.phase(), AlterPhase::On);
+}
+
+#[test]
+fn terminal_where_and_status() {
+    let mut h = Harness::new(settings(|_| {}));
+    h.run(100 * MS, MS, |_| Some(Correction::ZERO));
+    let t = h.t;
+    h.host.send_terminal(t, b"WHERE\r").unwrap();
+    h.host.send_terminal(t, b"status\r").unwrap();
+    h.run(200 * MS, MS, |_| Some(Correction::ZERO));
+    let mut out = [0u8; 4096];
+    let n = h.host.read_terminal(&mut out);
+    let text = String::from_utf8_lossy(&out[..n]);
+    assert!(
+        text.contains("X/JT1 Y/JT2 Z/JT3 O/JT4 A/JT5 T/JT6\r\n"),
+        "{text}"
+    );
+    assert!(text.contains("ALTER ON"), "{text}");
+    let values: Vec<f64> = text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(values.len(), 6);
+    let joints: Vec<f64> = text
+        .lines()
+        .nth(2)
+        .unwrap()
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(
+        (joints[1] - 45.0).abs() < 1e-3 && (joints[2] + 180.0).abs() < 1e-3,
+        "{joints:?}"
+    );
+}
