@@ -96,11 +96,8 @@ fn run(args: Args) -> anyhow::Result<()> {
         Source::Replay(r) => r.size(),
     };
     let frame_bytes = width * height;
-    let field_flag = if cfg.camera.field_only {
-        field::EVEN
-    } else {
-        field::FULL
-    };
+    // Interlaced or not, a frame holds every line; vision picks its field.
+    let field_flag = field::FULL;
 
     let prefix = cfg.system.service_prefix.as_str();
     let node = ipc::node("camera")?;

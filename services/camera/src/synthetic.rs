@@ -66,16 +66,21 @@ pub struct SyntheticCamera {
     width: usize,
     height: usize,
     persist: Option<PathBuf>,
+    /// Interlaced frames: the time between the two fields, seconds.
+    interlaced: Option<f64>,
 }
 
 impl SyntheticCamera {
     /// `run_dir`, when given, keeps the object's world start pose across restarts of the camera
     /// process (a restarted camera must not move the object).
     pub fn new(cfg: &SystemConfig, run_dir: Option<&Path>) -> Result<Self, CameraError> {
-        let mut cam = true_camera(cfg)?;
-        if cfg.camera.field_only {
-            cam = cam.field_only();
-        }
+        // An interlaced camera: both fields in one frame, the odd one half a frame later; the
+        // vision process uses one field (`camera.field_only`), as the paper did against blur.
+        let cam = true_camera(cfg)?;
+        let interlaced = cfg
+            .camera
+            .field_only
+            .then_some(0.5 / cfg.camera.frame_rate_hz);
         let (width, height) = (cam.width as usize, cam.height as usize);
         let renderer = Renderer::new(cam, cfg.target.clone(), &cfg.camera.synthetic);
         let persist = run_dir.map(|d| d.join("world-object.txt"));
@@ -88,10 +93,11 @@ impl SyntheticCamera {
             width,
             height,
             persist,
+            interlaced,
         })
     }
 
-    /// Size of the frames this camera produces (a field has half the lines).
+    /// Size of the frames this camera produces.
     pub fn frame_size(&self) -> (usize, usize) {
         (self.width, self.height)
     }
@@ -123,9 +129,22 @@ impl SyntheticCamera {
         };
         let w_h_o = self.scenario.object_at(&w_h_o0, t_s);
         let c_h_o = relative_pose(&w_h_c, &w_h_o);
-        let stats = self
-            .renderer
-            .render(&c_h_o, out, self.width, self.height, stride)?;
+        let stats = match self.interlaced {
+            None => self
+                .renderer
+                .render(&c_h_o, out, self.width, self.height, stride)?,
+            Some(dt) => {
+                let odd = relative_pose(&w_h_c, &self.scenario.object_at(&w_h_o0, t_s + dt));
+                self.renderer.render_interlaced(
+                    &c_h_o,
+                    &odd,
+                    out,
+                    self.width,
+                    self.height,
+                    stride,
+                )?
+            }
+        };
         Ok(FrameTruth {
             c_h_o,
             w_h_o,

@@ -1,0 +1,210 @@
+//! `servo-vision`: the vision process. Waits on the frame event, takes the newest frame (never a
+//! queue of stale ones), finds the dots and estimates the pose *in place in the shared-memory
+//! sample the camera wrote*, and publishes a pose sample on `<prefix>/poses` with its timestamps
+//! and status; a rejected frame is published as such, with its reason.
+//!
+//! It can be killed and restarted at any time (`servo restart vision`): the control process
+//! holds the arm while no poses come and resumes without a jump.
+
+use std::{
+    path::PathBuf,
+    process::ExitCode,
+    sync::{
+        Arc,
+        atomic::{AtomicBool, Ordering},
+    },
+    time::Duration,
+};
+
+use anyhow::{Context, bail};
+use clap::Parser;
+use servo_config::{SystemConfig, processes::OnRefused, vision::EstimatorKind};
+use servo_messages::{PoseSampleV1, PoseV1, estimator_id, ipc, pixel_format, pose_status};
+use servo_models::CameraModel;
+use servo_rt::monotonic_ns;
+use servo_vision::{GrayImage, Rejection, Tracker};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "servo-vision",
+    about = "The vision process: frames in, pose samples out."
+)]
+struct Args {
+    /// System configuration (the embedded default when absent).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Stop after this many frames (tests).
+    #[arg(long)]
+    frames: Option<u64>,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("servo-vision: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn status_of(r: &Rejection) -> u32 {
+    match r {
+        Rejection::TooFewDots { .. } | Rejection::TooManyCandidates { .. } => {
+            pose_status::TOO_FEW_DOTS
+        }
+        Rejection::AmbiguousGrid { .. }
+        | Rejection::GridSize { .. }
+        | Rejection::AmbiguousOrientation { .. } => pose_status::AMBIGUOUS_GRID,
+        Rejection::CutByBorder { .. } => pose_status::CUT_BY_BORDER,
+        Rejection::PoseFailed { .. } | Rejection::Reprojection { .. } => {
+            pose_status::ESTIMATION_FAILED
+        }
+        Rejection::ImageSize { .. } => pose_status::BAD_FRAME,
+    }
+}
+
+fn estimator_code(k: EstimatorKind) -> u32 {
+    match k {
+        EstimatorKind::Tsai => estimator_id::TSAI,
+        EstimatorKind::HeuringMurray => estimator_id::HEURING_MURRAY,
+        EstimatorKind::Ippe => estimator_id::IPPE,
+        EstimatorKind::Default => estimator_id::DEFAULT,
+    }
+}
+
+fn run(args: Args) -> anyhow::Result<()> {
+    let cfg = SystemConfig::load(args.config.as_deref())?;
+    let report = servo_rt::apply(&cfg.processes.vision)?;
+    if !report.complete() {
+        eprintln!(
+            "servo-vision: real-time setup incomplete: {}",
+            report.summary()
+        );
+        if cfg.processes.vision.on_refused == OnRefused::Stop {
+            bail!("stopping: processes.vision.on_refused = \"stop\"");
+        }
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("installing signal handlers")?;
+    }
+    let camera = match &cfg.camera.intrinsics_file {
+        Some(p) => CameraModel::read_yaml(std::path::Path::new(p))?,
+        None => CameraModel::from_spec(&cfg.camera.intrinsics)?,
+    };
+    let mut tracker = Tracker::new(camera, cfg.target.clone(), &cfg.vision);
+    if cfg.camera.field_only {
+        tracker.set_field_only(true);
+    }
+
+    let prefix = cfg.system.service_prefix.as_str();
+    let node = ipc::node("vision")?;
+    let frames = ipc::frames(&node, prefix)?;
+    let sub = frames
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc::IpcError::new(prefix, "frame subscriber", e))?;
+    let frame_events = ipc::listener(&node, prefix, ipc::names::FRAMES)?;
+    let pose_pub = ipc::poses(&node, prefix)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| ipc::IpcError::new(prefix, "pose publisher", e))?;
+    let pose_events = ipc::notifier(&node, prefix, ipc::names::POSES)?;
+    let pid = std::process::id();
+    eprintln!(
+        "servo-vision: {:?} estimator on {prefix}/frames -> {prefix}/poses ({})",
+        cfg.vision.estimator,
+        report.summary()
+    );
+
+    let mut sequence = 0u64;
+    let mut frames_seen = 0u64;
+    let mut rejected = 0u64;
+    let mut skipped = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        if args.frames.is_some_and(|n| frames_seen >= n) {
+            break;
+        }
+        frame_events
+            .timed_wait(|_| {}, Duration::from_millis(100))
+            .map_err(|e| ipc::IpcError::new(prefix, "frame listener", e))?;
+        // The newest frame; older ones still queued are dropped unread.
+        let mut newest = None;
+        while let Some(s) = sub
+            .receive()
+            .map_err(|e| ipc::IpcError::new(prefix, "frame receive", e))?
+        {
+            if newest.is_some() {
+                skipped += 1;
+            }
+            newest = Some(s);
+        }
+        let Some(frame) = newest else { continue };
+        let receive_ns = monotonic_ns();
+        frames_seen += 1;
+        let h = *frame.user_header();
+        let mut sample = PoseSampleV1 {
+            sequence,
+            frame_sequence: h.sequence,
+            capture_ns: h.capture_ns,
+            frame_publish_ns: h.publish_ns,
+            frame_receive_ns: receive_ns,
+            estimator: estimator_code(cfg.vision.estimator),
+            source_id: pid,
+            ..Default::default()
+        };
+        let image = if h.pixel_format == pixel_format::GRAY8 {
+            GrayImage::new(
+                frame.payload(),
+                h.width as usize,
+                h.height as usize,
+                h.stride as usize,
+            )
+            .ok()
+        } else {
+            None
+        };
+        match image {
+            None => sample.status = pose_status::BAD_FRAME,
+            Some(img) => match tracker.process(img) {
+                Ok(est) => {
+                    let (translation, rotation) = servo_geometry::parts(&est.c_h_o);
+                    sample.c_h_o = PoseV1 {
+                        translation,
+                        rotation,
+                    };
+                    sample.dots_used = est.dots_used;
+                    sample.reprojection_rms_px = est.rms_px;
+                    sample.estimator = estimator_code(est.estimator);
+                    sample.status = pose_status::OK;
+                }
+                Err(r) => {
+                    rejected += 1;
+                    sample.status = status_of(&r);
+                    if rejected.is_power_of_two() {
+                        eprintln!(
+                            "servo-vision: frame {} rejected: {r} ({rejected} so far)",
+                            h.sequence
+                        );
+                    }
+                }
+            },
+        }
+        drop(frame);
+        sample.publish_ns = monotonic_ns();
+        pose_pub
+            .send_copy(sample)
+            .map_err(|e| ipc::IpcError::new(prefix, "pose send", e))?;
+        pose_events
+            .notify()
+            .map_err(|e| ipc::IpcError::new(prefix, "pose notify", e))?;
+        sequence += 1;
+    }
+    eprintln!(
+        "servo-vision: {frames_seen} frames, {sequence} samples, {rejected} rejected, {skipped} stale frames skipped"
+    );
+    Ok(())
+}
