@@ -1,0 +1,527 @@
+//! `servo demo`, `servo up`, `servo restart vision` and `servo status`.
+//!
+//! `servo demo` is the main job: the embedded configuration's simulated system (valii-sim over a
+//! pseudo-terminal, the synthetic camera, vision, real-time control) running the configured
+//! scenario to its end, then a report. `servo up` runs the configured system until Ctrl-C.
+
+use std::{
+    path::{Path, PathBuf},
+    process::ExitCode,
+    sync::{
+        Arc,
+        atomic::{AtomicBool, AtomicUsize, Ordering},
+    },
+    time::{Duration, Instant},
+};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use servo_config::SystemConfig;
+use servo_rt::monotonic_ns;
+use servo_scenario::{EPOCH_ENV, Scenario};
+
+use super::supervise::{
+    monitor::{Monitor, tracking_stats},
+    plots,
+    procs::{Proc, Role, binary},
+    state_dir,
+};
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Length of the run, seconds (the scenario's own length by default).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Folder for report.json, the .hlog files, telemetry.csv and the plots.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Another configuration than the embedded one.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// SIGKILL the vision process this many times, evenly spread over the moving phase, to
+    /// show that the arm keeps servoing.
+    #[arg(long, default_value_t = 0)]
+    pub kill_vision: u32,
+}
+
+#[derive(Debug, Args)]
+pub struct UpArgs {
+    /// The system configuration (the embedded simulated system by default).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Folder for logs and histograms (`logging.out_dir` by default).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct RestartArgs {
+    /// The process to restart: only `vision` (and `camera`) may be restarted while the arm servos.
+    pub process: String,
+    /// The configuration of the running system (for its service prefix).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct StatusArgs {
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+static RESTART_VISION: AtomicUsize = AtomicUsize::new(0);
+
+extern "C" fn on_usr1(_: i32) {
+    RESTART_VISION.fetch_add(1, Ordering::Relaxed);
+}
+
+pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
+    let mut cfg = SystemConfig::load(a.config.as_deref())?;
+    if let Some(d) = a.duration {
+        if !(d.is_finite() && d > 0.0) {
+            bail!("--duration: expected a positive number of seconds, got {d}");
+        }
+        cfg.scenario.duration_s = d;
+    }
+    run_system(cfg, &a.out, Some(a.kill_vision))
+}
+
+pub fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
+    let mut cfg = SystemConfig::load(a.config.as_deref())?;
+    cfg.scenario.duration_s = f64::INFINITY;
+    let out = a.out.unwrap_or_else(|| PathBuf::from(&cfg.logging.out_dir));
+    run_system(cfg, &out, None)
+}
+
+pub fn restart(a: RestartArgs) -> anyhow::Result<ExitCode> {
+    let cfg = SystemConfig::load(a.config.as_deref())?;
+    if a.process != "vision" {
+        bail!(
+            "servo restart: {:?} cannot be restarted while the arm servos; only `vision` can",
+            a.process
+        );
+    }
+    let pid_file = state_dir(&cfg.system.service_prefix).join("supervisor.pid");
+    let pid: i32 = std::fs::read_to_string(&pid_file)
+        .with_context(|| format!("no running system found ({} missing)", pid_file.display()))?
+        .trim()
+        .parse()
+        .with_context(|| format!("{} does not hold a pid", pid_file.display()))?;
+    // SAFETY: kill(2) with a pid read from our own state file.
+    if unsafe { libc::kill(pid, libc::SIGUSR1) } != 0 {
+        bail!(
+            "the supervisor (pid {pid}) is not running: {}",
+            std::io::Error::last_os_error()
+        );
+    }
+    println!("servo restart: asked the supervisor (pid {pid}) to restart vision");
+    Ok(ExitCode::SUCCESS)
+}
+
+pub fn status(a: StatusArgs) -> anyhow::Result<ExitCode> {
+    let cfg = SystemConfig::load(a.config.as_deref())?;
+    let file = state_dir(&cfg.system.service_prefix).join("status.json");
+    match std::fs::read_to_string(&file) {
+        Ok(s) => {
+            println!("{s}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(_) => {
+            eprintln!(
+                "servo status: no running system ({} missing)",
+                file.display()
+            );
+            Ok(ExitCode::from(1))
+        }
+    }
+}
+
+fn run_system(
+    mut cfg: SystemConfig,
+    out: &Path,
+    kill_vision: Option<u32>,
+) -> anyhow::Result<ExitCode> {
+    let demo = kill_vision.is_some();
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let out = out.canonicalize()?;
+    // Every process reads the same resolved configuration.
+    cfg.logging.out_dir = out.display().to_string();
+    let mut child_cfg = cfg.clone();
+    if !child_cfg.scenario.duration_s.is_finite() {
+        child_cfg.scenario.duration_s = 1e9;
+    }
+    let cfg_path = out.join("config.toml");
+    std::fs::write(&cfg_path, child_cfg.to_toml())?;
+    let cfg_arg = cfg_path.display().to_string();
+    let prefix = cfg.system.service_prefix.clone();
+    let state = state_dir(&prefix);
+    std::fs::create_dir_all(&state)?;
+    std::fs::write(state.join("supervisor.pid"), std::process::id().to_string())?;
+    // Dead nodes of an earlier run (a crash, a SIGKILL) leave shared memory behind.
+    {
+        let node = servo_messages::ipc::node("supervisor-cleanup")?;
+        let _ = node.try_cleanup_dead_nodes();
+    }
+
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))?;
+    }
+    // SAFETY: the handler only increments an atomic.
+    unsafe { libc::signal(libc::SIGUSR1, on_usr1 as *const () as libc::sighandler_t) };
+
+    let world = out.join("run");
+    let _ = std::fs::remove_dir_all(&world);
+    std::fs::create_dir_all(&world)?;
+    let log = |n: &str| out.join(format!("{n}.log"));
+    let base_env = vec![("SERVO_RUN_DIR".to_string(), world.display().to_string())];
+
+    // 1. The VAL II (or the simulator).
+    let mut sim = None;
+    let port = if cfg.link.port == "sim" {
+        let mut p = Proc::new(
+            Role::Simulator,
+            binary("valii-sim")?,
+            vec!["--pty".into(), "--config".into(), cfg_arg.clone()],
+            base_env.clone(),
+            log("valii-sim"),
+        );
+        let line = p.start_reading_first_line(Duration::from_secs(20))?;
+        let path = line
+            .strip_prefix("pty ")
+            .with_context(|| format!("valii-sim's first line was {line:?}, expected `pty <path>`"))?
+            .to_string();
+        sim = Some(p);
+        path
+    } else {
+        cfg.link.port.clone()
+    };
+    let epoch_ns = monotonic_ns();
+    let mut env = base_env.clone();
+    env.push((EPOCH_ENV.to_string(), epoch_ns.to_string()));
+
+    // 2. Control, then the camera and vision.
+    let mut control = Proc::new(
+        Role::Control,
+        binary("servo-control")?,
+        vec![
+            "--config".into(),
+            cfg_arg.clone(),
+            "--port".into(),
+            port.clone(),
+            "--out".into(),
+            out.display().to_string(),
+        ],
+        env.clone(),
+        log("control"),
+    );
+    control.start()?;
+    let mut camera = Proc::new(
+        Role::Camera,
+        binary("servo-camera")?,
+        vec!["--config".into(), cfg_arg.clone()],
+        env.clone(),
+        log("camera"),
+    );
+    let mut vision = Proc::new(
+        Role::Vision,
+        binary("servo-vision")?,
+        vec!["--config".into(), cfg_arg.clone()],
+        env.clone(),
+        log("vision"),
+    );
+    if cfg.processes.camera.enabled {
+        camera.start()?;
+    }
+    if cfg.processes.vision.enabled {
+        vision.start()?;
+    }
+    let scenario = Scenario::new(&cfg.scenario, &cfg.control.desired);
+    let mut monitor = Monitor::new(&prefix, scenario.clone(), epoch_ns)?;
+    eprintln!(
+        "servo: {} on {port}; logs and histograms in {} (Ctrl-C ends ALTER and stops)",
+        if demo { "demo" } else { "up" },
+        out.display()
+    );
+
+    // Planned SIGKILLs of vision, spread over the moving phase.
+    let duration = cfg.scenario.duration_s;
+    let kills: Vec<f64> = match kill_vision {
+        Some(n) if n > 0 => {
+            let a = scenario.motion_start_s().min(duration * 0.3);
+            let b = duration - 3.0;
+            (0..n)
+                .map(|i| a + (b - a) * (i as f64 + 0.5) / n as f64)
+                .collect()
+        }
+        _ => Vec::new(),
+    };
+    let mut kill_next = 0usize;
+    let mut kill_times: Vec<f64> = Vec::new();
+    let mut restarts_asked = 0usize;
+    let started = Instant::now();
+    let mut last_line = Instant::now();
+    let mut control_exit: Option<String> = None;
+    let mut sim_exit: Option<String> = None;
+    let mut vision_restarts = 0u32;
+
+    loop {
+        std::thread::park_timeout(Duration::from_millis(20));
+        monitor.drain();
+        let t = monotonic_ns().saturating_sub(epoch_ns) as f64 * 1e-9;
+        if stop.load(Ordering::Relaxed) || t >= duration {
+            break;
+        }
+        if let Some(e) = control.poll_exit() {
+            eprintln!(
+                "servo: CONTROL EXITED ({e}): ALTER is over; see {}. Not restarting it; stopping.",
+                log("control").display()
+            );
+            control_exit = Some(e);
+            break;
+        }
+        if let Some(s) = sim.as_mut() {
+            if let Some(e) = s.poll_exit() {
+                eprintln!("servo: THE SIMULATED VAL II EXITED ({e}); stopping.");
+                sim_exit = Some(e);
+                break;
+            }
+        }
+        for p in [&mut camera, &mut vision] {
+            if let Some(e) = p.poll_exit() {
+                let ok = p.schedule_restart(
+                    cfg.processes.restart_backoff_s,
+                    cfg.processes.restart_window_s,
+                    cfg.processes.max_restarts,
+                );
+                eprintln!(
+                    "servo: {} exited ({e}); {}",
+                    p.role.name(),
+                    if ok {
+                        "restarting"
+                    } else {
+                        "too many restarts in the window: leaving it down"
+                    }
+                );
+            }
+            if p.restart_if_due()? && p.role == Role::Vision {
+                vision_restarts += 1;
+            }
+        }
+        let asked = RESTART_VISION.load(Ordering::Relaxed);
+        if asked > restarts_asked {
+            restarts_asked = asked;
+            eprintln!("servo: restarting vision on request");
+            vision.stop(Duration::from_secs(2));
+            vision.start()?;
+            vision_restarts += 1;
+        }
+        if kill_next < kills.len() && t >= kills[kill_next] {
+            eprintln!(
+                "servo: SIGKILL to vision (pid {:?}), {} of {}",
+                vision.pid(),
+                kill_next + 1,
+                kills.len()
+            );
+            vision.signal(libc::SIGKILL);
+            kill_times.push(t);
+            kill_next += 1;
+        }
+        if last_line.elapsed() >= Duration::from_secs(1) {
+            last_line = Instant::now();
+            let missed = read_missed(&out);
+            println!("{}", monitor.progress(t, missed));
+            let status = serde_json::json!({
+                "t_s": t, "tick": monitor.seen.last_tick, "pose_samples": monitor.seen.pose_samples,
+                "processes": [
+                    {"name": "control", "pid": control.pid()},
+                    {"name": "camera", "pid": camera.pid(), "restarts": camera.restarts},
+                    {"name": "vision", "pid": vision.pid(), "restarts": vision.restarts + restarts_asked as u32},
+                    {"name": "valii-sim", "pid": sim.as_ref().and_then(|s| s.pid())},
+                ],
+                "out": out,
+            });
+            let _ = std::fs::write(
+                state.join("status.json"),
+                serde_json::to_string_pretty(&status)?,
+            );
+        }
+    }
+
+    // Stop: control first (it ends ALTER), then the others.
+    control.stop(Duration::from_secs(5));
+    vision.stop(Duration::from_secs(2));
+    camera.stop(Duration::from_secs(2));
+    if let Some(s) = sim.as_mut() {
+        s.stop(Duration::from_secs(5));
+    }
+    monitor.drain();
+    let _ = std::fs::remove_file(state.join("supervisor.pid"));
+    let _ = std::fs::remove_file(state.join("status.json"));
+    let elapsed = started.elapsed().as_secs_f64();
+    report(
+        &cfg,
+        &out,
+        &scenario,
+        &monitor,
+        &kill_times,
+        vision_restarts,
+        elapsed,
+        control_exit.or(sim_exit),
+    )
+}
+
+fn read_missed(out: &Path) -> u64 {
+    // The control process writes its summary only at the end; during the run the simulator's
+    // verdict arrives in the status bits, counted in telemetry-less form here as 0.
+    let _ = out;
+    0
+}
+
+#[allow(clippy::too_many_arguments)]
+fn report(
+    cfg: &SystemConfig,
+    out: &Path,
+    scenario: &Scenario,
+    m: &Monitor,
+    kill_times: &[f64],
+    vision_restarts: u32,
+    elapsed: f64,
+    failure: Option<String>,
+) -> anyhow::Result<ExitCode> {
+    let ctl: serde_json::Value = std::fs::read(out.join("control-summary.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or(serde_json::Value::Null);
+    // Tracking error after the transient: from 3 s after the object starts moving (or after the
+    // last step of the desired pose when it does not move).
+    let last_step = scenario.step_times().fold(0.0, f64::max);
+    let from_s = if scenario.object_moves() {
+        scenario.motion_start_s() + 3.0
+    } else {
+        last_step + 3.0
+    };
+    let (n, rms_mm, max_mm, rms_deg, max_deg) = tracking_stats(&m.seen.errors, from_s);
+    // Time until poses were back after each kill.
+    let recoveries: Vec<f64> = kill_times
+        .iter()
+        .map(|k| {
+            m.seen
+                .ok_pose_times
+                .iter()
+                .find(|t| **t > *k + 0.001)
+                .map_or(f64::NAN, |t| t - k)
+        })
+        .collect();
+    let lat = |name: &str| -> serde_json::Value {
+        let v = &ctl["latency_ns"][name];
+        let us = |k: &str| v[k].as_f64().map(|x| x * 1e-3);
+        serde_json::json!({"p50": us("p50"), "p99": us("p99"), "p999": us("p999"), "max": us("max"), "count": v["count"]})
+    };
+    let report = serde_json::json!({
+        "duration_s": elapsed,
+        "alter_ticks": ctl["requests"],
+        "replies": ctl["replies"],
+        "missed_replies": ctl["missed_replies"],
+        "late_replies": ctl["missed_replies"],
+        "reply_failures": ctl["reply_failures"],
+        "pose_samples": m.seen.pose_samples,
+        "poses_used": ctl["poses_used"],
+        "rejected_frames": m.seen.rejected_frames,
+        "vision_restarts": vision_restarts,
+        "vision_kills": kill_times.len(),
+        "poses_back_after_kill_s": recoveries,
+        "max_step_mm": m.seen.max_step_m * 1e3,
+        "max_step_deg": m.seen.max_step_rad.to_degrees(),
+        "step_limit_mm": cfg.safety.max_step_mm,
+        "step_limit_deg": cfg.safety.max_step_deg,
+        "latency_us": {
+            "reply": lat("reply"), "tick_jitter": lat("tick_jitter"), "pose_age": lat("pose_age"),
+            "vision": lat("vision"), "frame_transport": lat("frame_transport"),
+        },
+        "tracking": {
+            "rms_mm": rms_mm, "max_mm": max_mm, "rms_deg": rms_deg, "max_deg": max_deg, "samples": n,
+            "from_s": from_s,
+            "window": "true relative pose (camera ground truth) against the desired pose, from 3 s after the object starts moving to the end",
+        },
+        "rt": ctl["rt"],
+        "controller": format!("{:?}", cfg.control.controller),
+        "alter_ended_by": ctl["alter_ended_by"],
+        "failure": failure,
+    });
+    std::fs::write(
+        out.join("report.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+
+    let marks: Vec<(f64, &str)> = scenario
+        .step_times()
+        .map(|t| (t, "step"))
+        .chain(
+            scenario
+                .object_moves()
+                .then_some((scenario.motion_start_s(), "object moves")),
+        )
+        .chain(kill_times.iter().map(|t| (*t, "kill")))
+        .collect();
+    if let Err(e) = plots::tracking(&out.join("tracking.png"), &m.seen.errors, &marks) {
+        eprintln!("servo: tracking.png not drawn: {e:#}");
+    }
+    let mut logs = Vec::new();
+    for name in [
+        "reply",
+        "tick_jitter",
+        "pose_age",
+        "vision",
+        "frame_transport",
+    ] {
+        if let Ok(l) = servo_latency::read_log(&out.join(format!("{name}.hlog"))) {
+            if let Some(h) = l.total(None) {
+                logs.push((name.to_string(), h));
+            }
+        }
+    }
+    if let Err(e) = plots::latency(&out.join("latency.png"), &logs) {
+        eprintln!("servo: latency.png not drawn: {e:#}");
+    }
+    println!("servo: summary");
+    println!(
+        "  ALTER ticks {} | missed replies {} | pose samples {} | rejected frames {} | vision restarts {}",
+        report["alter_ticks"],
+        report["missed_replies"],
+        report["pose_samples"],
+        report["rejected_frames"],
+        vision_restarts
+    );
+    println!(
+        "  tracking after {from_s:.0} s: RMS {rms_mm:.2} mm {rms_deg:.3} deg, max {max_mm:.2} mm {max_deg:.3} deg"
+    );
+    for k in [
+        "reply",
+        "tick_jitter",
+        "pose_age",
+        "vision",
+        "frame_transport",
+    ] {
+        let v = &report["latency_us"][k];
+        println!(
+            "  {k:15} p50 {:>9} us  p99 {:>9} us  max {:>9} us",
+            fmt_us(&v["p50"]),
+            fmt_us(&v["p99"]),
+            fmt_us(&v["max"])
+        );
+    }
+    println!(
+        "  files: {}/{{report.json, telemetry.csv, tracking.png, latency.png, *.hlog}}",
+        out.display()
+    );
+    Ok(if report["failure"].is_null() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn fmt_us(v: &serde_json::Value) -> String {
+    v.as_f64().map_or("-".into(), |x| format!("{x:.1}"))
+}

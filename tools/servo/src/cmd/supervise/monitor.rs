@@ -1,0 +1,176 @@
+//! What the supervisor watches from outside the processes: control telemetry, pose samples and
+//! the synthetic camera's ground truth, through the same iceoryx2 services anyone can open.
+//! It computes the progress line and the tracking error (the true relative pose against the
+//! desired one), never touches the control loop.
+
+use iceoryx2::{node::Node, port::subscriber::Subscriber};
+
+type Ipc = iceoryx2::service::ipc::Service;
+use servo_geometry::Transform;
+use servo_messages::{ControlTelemetryV1, PoseSampleV1, TruthV1, ipc, telemetry_flags};
+use servo_scenario::Scenario;
+
+/// One tracking-error sample.
+#[derive(Debug, Clone, Copy)]
+pub struct ErrorSample {
+    pub t_s: f64,
+    pub mm: f64,
+    pub deg: f64,
+}
+
+/// Counters and series gathered over a run.
+#[derive(Debug, Default)]
+pub struct Observed {
+    pub ticks: u64,
+    pub last_tick: u64,
+    pub pose_samples: u64,
+    pub rejected_frames: u64,
+    pub errors: Vec<ErrorSample>,
+    /// Largest correction seen in telemetry: translation (m) and rotation (rad).
+    pub max_step_m: f64,
+    pub max_step_rad: f64,
+    /// Times of pose samples that were ok (run seconds), to find gaps.
+    pub ok_pose_times: Vec<f64>,
+    /// Reply latencies of the last second, ns.
+    pub recent_reply_ns: Vec<u64>,
+    pub recent_poses: u64,
+    pub holding_ticks: u64,
+}
+
+pub struct Monitor {
+    _node: Node<Ipc>,
+    telemetry: Subscriber<Ipc, ControlTelemetryV1, ()>,
+    poses: Subscriber<Ipc, PoseSampleV1, ()>,
+    truth: Subscriber<Ipc, TruthV1, ()>,
+    scenario: Scenario,
+    epoch_ns: u64,
+    pub seen: Observed,
+}
+
+impl std::fmt::Debug for Monitor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Monitor")
+            .field("seen", &self.seen.ticks)
+            .finish_non_exhaustive()
+    }
+}
+
+fn from_wire(p: &servo_messages::PoseV1) -> Transform {
+    servo_geometry::transform(p.translation, p.rotation)
+}
+
+impl Monitor {
+    pub fn new(prefix: &str, scenario: Scenario, epoch_ns: u64) -> anyhow::Result<Self> {
+        let node = ipc::node("supervisor")?;
+        let e = |what| move |err| ipc::IpcError::new(prefix, what, err);
+        let telemetry = ipc::telemetry(&node, prefix)?
+            .subscriber_builder()
+            .create()
+            .map_err(e("telemetry subscriber"))?;
+        let poses = ipc::poses(&node, prefix)?
+            .subscriber_builder()
+            .create()
+            .map_err(e("pose subscriber"))?;
+        let truth = ipc::truth(&node, prefix)?
+            .subscriber_builder()
+            .create()
+            .map_err(e("truth subscriber"))?;
+        Ok(Self {
+            _node: node,
+            telemetry,
+            poses,
+            truth,
+            scenario,
+            epoch_ns,
+            seen: Observed::default(),
+        })
+    }
+
+    fn t(&self, ns: u64) -> f64 {
+        ns.saturating_sub(self.epoch_ns) as f64 * 1e-9
+    }
+
+    /// Takes in everything published since the last call.
+    pub fn drain(&mut self) {
+        while let Ok(Some(s)) = self.telemetry.receive() {
+            let s = *s;
+            self.seen.ticks += 1;
+            self.seen.last_tick = s.tick;
+            let c = s.correction;
+            self.seen.max_step_m = self
+                .seen
+                .max_step_m
+                .max((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt());
+            self.seen.max_step_rad = self
+                .seen
+                .max_step_rad
+                .max((c[3] * c[3] + c[4] * c[4] + c[5] * c[5]).sqrt());
+            self.seen
+                .recent_reply_ns
+                .push(s.reply_ns.saturating_sub(s.request_ns));
+            if s.flags & telemetry_flags::HOLDING != 0 {
+                self.seen.holding_ticks += 1;
+            }
+        }
+        while let Ok(Some(s)) = self.poses.receive() {
+            self.seen.pose_samples += 1;
+            if s.is_ok() {
+                self.seen.recent_poses += 1;
+                let t = self.t(s.capture_ns);
+                self.seen.ok_pose_times.push(t);
+            } else {
+                self.seen.rejected_frames += 1;
+            }
+        }
+        while let Ok(Some(s)) = self.truth.receive() {
+            let t = self.t(s.capture_ns);
+            let (dt, dr) =
+                servo_geometry::distance(&self.scenario.desired_at(t), &from_wire(&s.c_h_o));
+            self.seen.errors.push(ErrorSample {
+                t_s: t,
+                mm: dt * 1e3,
+                deg: dr.to_degrees(),
+            });
+        }
+    }
+
+    /// The progress line of the last second, and resets the per-second figures.
+    pub fn progress(&mut self, t_s: f64, missed: u64) -> String {
+        let mut r = std::mem::take(&mut self.seen.recent_reply_ns);
+        r.sort_unstable();
+        let p99 = if r.is_empty() {
+            0.0
+        } else {
+            r[((r.len() as f64 * 0.99).ceil() as usize).min(r.len()) - 1] as f64 * 1e-6
+        };
+        let poses = std::mem::take(&mut self.seen.recent_poses);
+        let err = self.seen.errors.last().copied().unwrap_or(ErrorSample {
+            t_s,
+            mm: 0.0,
+            deg: 0.0,
+        });
+        format!(
+            "t={t_s:6.1}s tick={:6} poses={poses:3}/s error={:6.2} mm {:5.2} deg reply_p99={p99:.3} ms missed={missed}",
+            self.seen.last_tick, err.mm, err.deg
+        )
+    }
+}
+
+/// RMS and max of the error samples from `from_s` on.
+pub fn tracking_stats(errors: &[ErrorSample], from_s: f64) -> (usize, f64, f64, f64, f64) {
+    let sel: Vec<&ErrorSample> = errors.iter().filter(|e| e.t_s >= from_s).collect();
+    if sel.is_empty() {
+        return (0, 0.0, 0.0, 0.0, 0.0);
+    }
+    let n = sel.len() as f64;
+    let rms =
+        |f: fn(&ErrorSample) -> f64| (sel.iter().map(|e| f(e).powi(2)).sum::<f64>() / n).sqrt();
+    let max = |f: fn(&ErrorSample) -> f64| sel.iter().map(|e| f(e)).fold(0.0, f64::max);
+    (
+        sel.len(),
+        rms(|e| e.mm),
+        max(|e| e.mm),
+        rms(|e| e.deg),
+        max(|e| e.deg),
+    )
+}

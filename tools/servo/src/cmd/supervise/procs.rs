@@ -1,0 +1,230 @@
+//! Child processes: start, watch, restart with backoff, stop in order.
+
+use std::{
+    io::{BufRead, BufReader},
+    path::{Path, PathBuf},
+    process::{Child, Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use anyhow::{Context, bail};
+
+/// The directory of the running `servo` binary, where the other binaries are.
+pub fn bin_dir() -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the servo binary")?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+}
+
+/// A binary next to `servo`.
+pub fn binary(name: &str) -> anyhow::Result<PathBuf> {
+    let p = bin_dir()?.join(name);
+    if !p.exists() {
+        bail!(
+            "{} not found next to servo: build the workspace's binaries (cargo build --release --workspace --bins)",
+            p.display()
+        );
+    }
+    Ok(p)
+}
+
+/// Which process a child is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Simulator,
+    Control,
+    Camera,
+    Vision,
+}
+
+impl Role {
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Simulator => "valii-sim",
+            Role::Control => "control",
+            Role::Camera => "camera",
+            Role::Vision => "vision",
+        }
+    }
+}
+
+/// One supervised process.
+#[derive(Debug)]
+pub struct Proc {
+    pub role: Role,
+    program: PathBuf,
+    args: Vec<String>,
+    env: Vec<(String, String)>,
+    log: PathBuf,
+    pub child: Option<Child>,
+    pub restarts: u32,
+    restart_times: Vec<Instant>,
+    next_start: Option<Instant>,
+    pub last_exit: Option<String>,
+}
+
+impl Proc {
+    pub fn new(
+        role: Role,
+        program: PathBuf,
+        args: Vec<String>,
+        env: Vec<(String, String)>,
+        log: PathBuf,
+    ) -> Self {
+        Self {
+            role,
+            program,
+            args,
+            env,
+            log,
+            child: None,
+            restarts: 0,
+            restart_times: Vec::new(),
+            next_start: None,
+            last_exit: None,
+        }
+    }
+
+    pub fn pid(&self) -> Option<u32> {
+        self.child.as_ref().map(Child::id)
+    }
+
+    /// Starts the process, its stderr appended to its log file.
+    pub fn start(&mut self) -> anyhow::Result<()> {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.log)
+            .with_context(|| format!("opening {}", self.log.display()))?;
+        let mut cmd = Command::new(&self.program);
+        cmd.args(&self.args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(log);
+        for (k, v) in &self.env {
+            cmd.env(k, v);
+        }
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("starting {}", self.program.display()))?;
+        self.child = Some(child);
+        self.next_start = None;
+        Ok(())
+    }
+
+    /// Starts a process whose first stdout line is read (valii-sim's `pty <path>`).
+    pub fn start_reading_first_line(&mut self, timeout: Duration) -> anyhow::Result<String> {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.log)?;
+        let mut cmd = Command::new(&self.program);
+        cmd.args(&self.args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(log);
+        for (k, v) in &self.env {
+            cmd.env(k, v);
+        }
+        let mut child = cmd
+            .spawn()
+            .with_context(|| format!("starting {}", self.program.display()))?;
+        let stdout = child.stdout.take().context("no stdout")?;
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut r = BufReader::new(stdout);
+            let mut line = String::new();
+            let _ = r.read_line(&mut line);
+            let _ = tx.send(line);
+            // Keep draining so the child never blocks on a full pipe.
+            let mut sink = String::new();
+            while r.read_line(&mut sink).map(|n| n > 0).unwrap_or(false) {
+                sink.clear();
+            }
+        });
+        self.child = Some(child);
+        let line = rx
+            .recv_timeout(timeout)
+            .with_context(|| format!("{} printed nothing within {timeout:?}", self.role.name()))?;
+        Ok(line.trim().to_string())
+    }
+
+    /// Reaps the child if it exited; returns its exit description.
+    pub fn poll_exit(&mut self) -> Option<String> {
+        let child = self.child.as_mut()?;
+        match child.try_wait() {
+            Ok(Some(status)) => {
+                self.child = None;
+                let s = describe(status);
+                self.last_exit = Some(s.clone());
+                Some(s)
+            }
+            _ => None,
+        }
+    }
+
+    /// Schedules a restart with exponential backoff; false when the restart window is exhausted.
+    pub fn schedule_restart(&mut self, backoff_s: f64, window_s: f64, max: u32) -> bool {
+        let now = Instant::now();
+        self.restart_times
+            .retain(|t| now.duration_since(*t).as_secs_f64() < window_s);
+        if self.restart_times.len() as u32 >= max {
+            return false;
+        }
+        let delay = backoff_s * 2f64.powi(self.restart_times.len().min(10) as i32);
+        self.restart_times.push(now);
+        self.next_start = Some(now + Duration::from_secs_f64(delay.min(5.0)));
+        true
+    }
+
+    /// Starts the process if a scheduled restart is due.
+    pub fn restart_if_due(&mut self) -> anyhow::Result<bool> {
+        match self.next_start {
+            Some(t) if Instant::now() >= t && self.child.is_none() => {
+                self.start()?;
+                self.restarts += 1;
+                Ok(true)
+            }
+            _ => Ok(false),
+        }
+    }
+
+    pub fn signal(&self, sig: i32) {
+        if let Some(pid) = self.pid() {
+            // SAFETY: plain kill(2) on our own child.
+            unsafe { libc::kill(pid as i32, sig) };
+        }
+    }
+
+    /// SIGTERM, then SIGKILL after `grace`; waits for the exit.
+    pub fn stop(&mut self, grace: Duration) {
+        let Some(child) = self.child.as_mut() else {
+            return;
+        };
+        // SAFETY: plain kill(2) on our own child.
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        let until = Instant::now() + grace;
+        loop {
+            if let Ok(Some(status)) = child.try_wait() {
+                self.last_exit = Some(describe(status));
+                break;
+            }
+            if Instant::now() >= until {
+                let _ = child.kill();
+                let _ = child.wait();
+                self.last_exit = Some("killed after the grace period".into());
+                break;
+            }
+            std::thread::park_timeout(Duration::from_millis(10));
+        }
+        self.child = None;
+    }
+}
+
+fn describe(status: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("signal {s}"),
+        _ => "unknown".into(),
+    }
+}
