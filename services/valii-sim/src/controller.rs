@@ -51,6 +51,8 @@ pub struct SimCounters {
     pub alt_err_sent: u64,
     pub stalled_ticks: u64,
     pub terminal_commands: u64,
+    /// ALT_DATA received while ALTER was not on (ignored).
+    pub after_end: u64,
 }
 
 /// Simulator settings the core needs (from the profile and the simulator section).
@@ -75,6 +77,7 @@ enum Incoming {
 const MAX_IN: usize = 16;
 const LINE: usize = 256;
 const OUT: usize = 2048;
+const TERM_OUT: usize = 8192;
 
 /// The simulated controller.
 pub struct Valii {
@@ -108,6 +111,9 @@ pub struct Valii {
     line: [u8; LINE],
     line_len: usize,
     out: Box<[u8]>,
+    /// Terminal output waiting for room on the line between ALTER messages.
+    term_out: Box<[u8]>,
+    term_out_len: usize,
 }
 
 impl std::fmt::Debug for Valii {
@@ -174,6 +180,8 @@ impl Valii {
             line: [0; LINE],
             line_len: 0,
             out: vec![0u8; OUT].into_boxed_slice(),
+            term_out: vec![0u8; TERM_OUT].into_boxed_slice(),
+            term_out_len: 0,
             profile: p.clone(),
             sim: s.sim.clone(),
         })
@@ -222,9 +230,42 @@ impl Valii {
             .min(self.ddcmp.next_timer())
     }
 
-    /// Link timers.
+    /// Link timers, and terminal output when the line has room.
     pub fn service(&mut self, now: u64) {
         let _ = self.ddcmp.poll_timers(now, &mut self.tx);
+        self.flush_terminal(now);
+    }
+
+    /// Sends queued terminal text in the line's idle time: while ALTER is on, only as much as
+    /// is on the wire before the next tick's request (terminal output never delays ALTER).
+    fn flush_terminal(&mut self, now: u64) {
+        while self.term_out_len > 0 && self.ddcmp.is_running() {
+            let free = self.tx.free_at().max(now);
+            let room = if (self.phase == AlterPhase::On || self.start_pending)
+                && self.sim.model_wire_time
+            {
+                let next_tick = self.last_tick.map_or(now, |t| t + self.tick_ns);
+                let bytes = next_tick.saturating_sub(free) / self.byte_ns.max(1);
+                (bytes as usize).saturating_sub(servo_link::frame::DATA_OVERHEAD + 2)
+            } else {
+                500
+            };
+            if room < 8 {
+                return;
+            }
+            let n = self.term_out_len.min(room).min(500);
+            let mut chunk = [0u8; 512];
+            chunk[0] = alter::CHANNEL_TERMINAL;
+            chunk[1..1 + n].copy_from_slice(&self.term_out[..n]);
+            let _ = self.ddcmp.send_data(free, &chunk[..1 + n], &mut self.tx);
+            self.term_out.copy_within(n..self.term_out_len, 0);
+            self.term_out_len -= n;
+        }
+    }
+
+    /// Terminal text queued and not yet sent.
+    pub fn terminal_backlog(&self) -> usize {
+        self.term_out_len
     }
 
     /// Bytes read from the port at `now`. With the wire model each byte arrives one byte time
@@ -320,7 +361,7 @@ impl Valii {
 
     fn on_alt_data(&mut self, t: u64, d: AltData) {
         if self.phase != AlterPhase::On {
-            self.counters.late += 1;
+            self.counters.after_end += 1;
             return;
         }
         if self.profile.timing_master == TimingMaster::Host {
@@ -631,18 +672,11 @@ impl Valii {
         if stop {
             self.end_clean(t);
         }
-        let mut msg = [0u8; OUT];
-        msg[..len].copy_from_slice(&self.out[..len]);
-        let mut off = 1;
-        // Split long answers into messages of at most 512 bytes, each with the channel byte.
-        while off < len {
-            let n = (len - off).min(500);
-            let mut chunk = [0u8; 512];
-            chunk[0] = alter::CHANNEL_TERMINAL;
-            chunk[1..1 + n].copy_from_slice(&msg[off..off + n]);
-            self.send_app(t, &chunk[..1 + n]);
-            off += n;
-        }
+        let n = (len - 1).min(TERM_OUT - self.term_out_len);
+        self.term_out[self.term_out_len..self.term_out_len + n]
+            .copy_from_slice(&self.out[1..1 + n]);
+        self.term_out_len += n;
+        self.flush_terminal(t);
     }
 }
 

@@ -1,1 +1,387 @@
-fn main() {}
+//! `valii-sim`: the simulated VAL II controller and PUMA 560 as a process. A thin shell around
+//! [`valii_sim::Valii`]: opens the pseudo-terminal (`--pty`, first stdout line `pty <path>`) or
+//! a serial port, runs the 28 ms trajectory cycle on absolute deadlines (SCHED_FIFO when allowed),
+//! moves bytes between the port and the core, publishes `RobotStateV1` every tick, and on exit
+//! prints its tick wake-up latency (p50, p99, max) and the ALTER counters.
+
+use std::io::Write;
+use std::os::fd::AsRawFd;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use hdrhistogram::Histogram;
+use servo_config::SystemConfig;
+use servo_config::link::{AlterFrame, AlterStart, TimingMaster};
+use servo_link::monotonic_ns;
+use valii_sim::{SimSettings, Valii};
+
+/// The simulated VAL II controller and PUMA 560 arm on a pseudo-terminal or serial port.
+#[derive(Debug, Parser)]
+#[command(name = "valii-sim", version, about)]
+struct Args {
+    /// Open a pseudo-terminal; its path is printed as the first line: `pty <path>`.
+    #[arg(long, conflicts_with = "port")]
+    pty: bool,
+    /// Use this serial port instead (null-modem cable to the host).
+    #[arg(long)]
+    port: Option<String>,
+    /// Line speed (default: the profile's).
+    #[arg(long)]
+    baud: Option<u32>,
+    /// System configuration file (the embedded default otherwise).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Stop after this many seconds (ALTER ended cleanly first).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// When ALTER starts: link-up or terminal-command.
+    #[arg(long, value_parser = ["link-up", "terminal-command"])]
+    start: Option<String>,
+    /// Who keeps the 28 ms clock: controller or host.
+    #[arg(long, value_parser = ["controller", "host"])]
+    timing_master: Option<String>,
+    /// Correction frame: world or tool.
+    #[arg(long, value_parser = ["world", "tool"])]
+    frame: Option<String>,
+    /// Cumulative corrections (true) or not (false).
+    #[arg(long)]
+    cumulative: Option<bool>,
+    /// Deadline margin, milliseconds.
+    #[arg(long)]
+    margin_ms: Option<f64>,
+    /// Consecutive misses that end ALTER.
+    #[arg(long)]
+    max_misses: Option<u32>,
+    /// Do not model time on the wire.
+    #[arg(long)]
+    no_wire_model: bool,
+    /// Probability that a byte sent is corrupted.
+    #[arg(long)]
+    corrupt: Option<f64>,
+    /// Probability that a byte sent is dropped.
+    #[arg(long)]
+    drop: Option<f64>,
+    /// Extra delay of every byte sent, milliseconds.
+    #[arg(long)]
+    delay_ms: Option<f64>,
+    /// ALTER ticks at which the controller stalls (comma separated).
+    #[arg(long, value_delimiter = ',')]
+    stall_at: Vec<u32>,
+    /// Ticks each stall lasts.
+    #[arg(long)]
+    stall_ticks: Option<u32>,
+    /// ALTER ticks at which the link is restarted (comma separated).
+    #[arg(long, value_delimiter = ',')]
+    restart_at: Vec<u32>,
+    /// Seed of the fault generator.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Do not publish the robot state over iceoryx2.
+    #[arg(long)]
+    no_ipc: bool,
+    /// Do not ask for SCHED_FIFO, memory locking or pinning.
+    #[arg(long)]
+    no_rt: bool,
+}
+
+fn settings(args: &Args) -> Result<(SystemConfig, SimSettings)> {
+    let cfg = SystemConfig::load(args.config.as_deref())?;
+    let mut p = cfg.link.profile.clone();
+    let mut sim = cfg.simulator.clone();
+    if let Some(b) = args.baud {
+        p.baud = b;
+    }
+    if let Some(s) = &args.start {
+        p.start = if s == "link-up" {
+            AlterStart::LinkUp
+        } else {
+            AlterStart::TerminalCommand
+        };
+    }
+    if let Some(s) = &args.timing_master {
+        p.timing_master = if s == "host" {
+            TimingMaster::Host
+        } else {
+            TimingMaster::Controller
+        };
+    }
+    if let Some(s) = &args.frame {
+        p.frame = if s == "tool" {
+            AlterFrame::Tool
+        } else {
+            AlterFrame::World
+        };
+    }
+    if let Some(c) = args.cumulative {
+        p.cumulative = c;
+    }
+    if let Some(m) = args.margin_ms {
+        p.deadline_margin_ms = m;
+    }
+    if let Some(m) = args.max_misses {
+        p.max_consecutive_misses = m;
+    }
+    if args.no_wire_model {
+        sim.model_wire_time = false;
+    }
+    let f = &mut sim.faults;
+    if let Some(x) = args.corrupt {
+        f.corrupt_byte_probability = x;
+    }
+    if let Some(x) = args.drop {
+        f.drop_byte_probability = x;
+    }
+    if let Some(x) = args.delay_ms {
+        f.delay_ms = x;
+    }
+    if !args.stall_at.is_empty() {
+        f.stall_at_ticks = args.stall_at.clone();
+    }
+    if let Some(x) = args.stall_ticks {
+        f.stall_ticks = x;
+    }
+    if !args.restart_at.is_empty() {
+        f.restart_at_ticks = args.restart_at.clone();
+    }
+    // Flags go through the same validation as the file.
+    let mut check = cfg.clone();
+    check.link.profile = p.clone();
+    check.simulator = sim.clone();
+    let text = check.to_toml();
+    SystemConfig::from_toml_str(&text, "command line")
+        .context("invalid setting on the command line")?;
+    Ok((
+        cfg,
+        SimSettings {
+            profile: p,
+            sim,
+            seed: args.seed,
+        },
+    ))
+}
+
+enum Line {
+    Pty(valii_sim::pty::Pty),
+    Port(serialport::TTYPort),
+}
+
+impl Line {
+    fn fd(&self) -> i32 {
+        match self {
+            Line::Pty(p) => p.master.as_raw_fd(),
+            Line::Port(p) => p.as_raw_fd(),
+        }
+    }
+}
+
+fn pose_v1(p: &nalgebra::Isometry3<f64>) -> servo_messages::PoseV1 {
+    let t = p.translation.vector;
+    let r = p.rotation.scaled_axis();
+    servo_messages::PoseV1 {
+        translation: [t.x, t.y, t.z],
+        rotation: [r.x, r.y, r.z],
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("valii-sim: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<()> {
+    let args = Args::parse();
+    let (cfg, s) = settings(&args)?;
+    let line = if args.pty {
+        let pty = valii_sim::pty::open_pty().context("cannot open a pseudo-terminal")?;
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "pty {}", pty.path)?;
+        out.flush()?;
+        Line::Pty(pty)
+    } else if let Some(port) = &args.port {
+        let p = serialport::new(port, s.profile.baud)
+            .data_bits(serialport::DataBits::Eight)
+            .parity(serialport::Parity::None)
+            .stop_bits(serialport::StopBits::One)
+            .flow_control(serialport::FlowControl::None)
+            .open_native()
+            .with_context(|| {
+                format!("cannot open serial port {port} at {} baud", s.profile.baud)
+            })?;
+        let fd = p.as_raw_fd();
+        // SAFETY: valid descriptor owned by `p`.
+        unsafe {
+            let fl = libc::fcntl(fd, libc::F_GETFL);
+            libc::fcntl(fd, libc::F_SETFL, fl | libc::O_NONBLOCK);
+        }
+        Line::Port(p)
+    } else {
+        bail!("give --pty or --port PATH");
+    };
+    let fd = line.fd();
+
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))?;
+    }
+
+    let publisher = if args.no_ipc {
+        None
+    } else {
+        let node = servo_messages::ipc::node("valii-sim").map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let svc = servo_messages::ipc::robot_state(&node, &cfg.system.service_prefix)
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let publ = svc
+            .publisher_builder()
+            .create()
+            .map_err(|e| anyhow::anyhow!("cannot create robot-state publisher: {e:?}"))?;
+        Some((node, svc, publ))
+    };
+
+    let mut sim = Valii::new(&s).map_err(|e| anyhow::anyhow!("simulator.start_joints_deg: {e}"))?;
+    if !args.no_rt {
+        match servo_rt::setup::apply(&cfg.processes.simulator) {
+            Ok(r) if !r.complete() => eprintln!(
+                "valii-sim: notice: running without {}",
+                r.refusals.join(", ")
+            ),
+            Ok(_) => {}
+            Err(e) => {
+                eprintln!("valii-sim: notice: real-time setup refused ({e}); running without it")
+            }
+        }
+    }
+    let tick_ns = (s.profile.tick_ms * 1e6) as u64;
+    let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).context("histogram")?;
+    let mut overruns = 0u64;
+    let mut out = vec![0u8; 8192];
+    let mut out_len = 0usize;
+    let mut rx = [0u8; 1024];
+    let t0 = monotonic_ns();
+    sim.start(t0);
+    let mut next_tick = t0 + tick_ns;
+    let end_at = args.duration_s.map(|d| t0 + (d * 1e9) as u64);
+    let mut ending: Option<u64> = None;
+    loop {
+        let now = monotonic_ns();
+        if now >= next_tick {
+            let _ = hist.record((now - next_tick).max(1));
+            sim.tick(next_tick);
+            if let Some((_, _, publ)) = &publisher {
+                let arm = sim.arm();
+                let state = servo_messages::RobotStateV1 {
+                    tick: sim.counters().ticks,
+                    time_ns: next_tick,
+                    commanded: pose_v1(&arm.commanded()),
+                    measured: pose_v1(&arm.measured()),
+                    alter_on: u32::from(sim.phase() == valii_sim::AlterPhase::On),
+                    consecutive_misses: u32::from(sim.consecutive_misses()),
+                };
+                let _ = publ.send_copy(state);
+            }
+            next_tick += tick_ns;
+            while next_tick <= now {
+                next_tick += tick_ns;
+                overruns += 1;
+            }
+        }
+        sim.service(now);
+        if out_len < out.len() {
+            out_len += sim.take_output(now, &mut out[out_len..]);
+        }
+        if out_len > 0 {
+            // SAFETY: valid buffer and descriptor.
+            let n = unsafe { libc::write(fd, out.as_ptr().cast(), out_len) };
+            if n > 0 {
+                out.copy_within(n as usize..out_len, 0);
+                out_len -= n as usize;
+            }
+        }
+        let stopping = stop.load(Ordering::Relaxed) || end_at.is_some_and(|e| now >= e);
+        if stopping && ending.is_none() {
+            sim.end_clean(now);
+            ending = Some(now + 100_000_000);
+        }
+        if let Some(e) = ending
+            && now >= e
+        {
+            break;
+        }
+        let wake = next_tick
+            .min(sim.next_wakeup())
+            .min(ending.unwrap_or(u64::MAX));
+        let now = monotonic_ns();
+        if wake > now {
+            let wait = wake - now;
+            let ts = libc::timespec {
+                tv_sec: (wait / 1_000_000_000) as libc::time_t,
+                tv_nsec: (wait % 1_000_000_000) as libc::c_long,
+            };
+            let mut pfd = libc::pollfd {
+                fd,
+                events: libc::POLLIN,
+                revents: 0,
+            };
+            if out_len > 0 {
+                pfd.events |= libc::POLLOUT;
+            }
+            // SAFETY: one valid pollfd and timespec.
+            let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+            if r > 0 && pfd.revents & libc::POLLIN != 0 {
+                // SAFETY: valid buffer and descriptor.
+                let n = unsafe { libc::read(fd, rx.as_mut_ptr().cast(), rx.len()) };
+                if n > 0 {
+                    sim.on_bytes(monotonic_ns(), &rx[..n as usize]);
+                }
+            }
+        }
+    }
+    let c = sim.counters();
+    let l = sim.link_counters();
+    let us = |v: u64| v as f64 / 1000.0;
+    let mut o = std::io::stdout().lock();
+    writeln!(
+        o,
+        "tick wake-up latency: p50 {:.1} us, p99 {:.1} us, max {:.1} us over {} ticks ({} overruns)",
+        us(hist.value_at_quantile(0.5)),
+        us(hist.value_at_quantile(0.99)),
+        us(hist.max()),
+        hist.len(),
+        overruns
+    )?;
+    writeln!(
+        o,
+        "alter: starts {} ends {} requests {} applied {} missed {} late {} clipped {} alt_err {} stalled {}",
+        c.alter_starts,
+        c.alter_ends,
+        c.requests,
+        c.applied,
+        c.missed,
+        c.late,
+        c.clipped,
+        c.alt_err_sent,
+        c.stalled_ticks
+    )?;
+    writeln!(
+        o,
+        "link: crc_errors {} resyncs {} naks_sent {} naks_received {} retransmits {} restarts {} duplicates {} out_of_sequence {}",
+        l.crc_errors(),
+        l.decoder.resyncs,
+        l.naks_sent,
+        l.naks_received,
+        l.retransmits,
+        l.link_restarts,
+        l.duplicates,
+        l.out_of_sequence
+    )?;
+    o.flush()?;
+    drop(line);
+    Ok(())
+}

@@ -1,0 +1,184 @@
+//! `servo link`: runs the ALTER host driver alone against a VAL II (or `valii-sim`), answering
+//! every request with one constant correction and printing the counters once a second: the
+//! check of cable and link before servoing a real arm, and the driver-vs-simulator soak
+//! (`--duration-s 600 --check`).
+
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use hdrhistogram::Histogram;
+use servo_config::SystemConfig;
+use servo_link::{Correction, Event, HostDriver, monotonic_ns};
+
+#[derive(Debug, Args)]
+pub struct LinkArgs {
+    /// Serial port or pseudo-terminal of the VAL II (valii-sim prints `pty <path>`).
+    #[arg(long)]
+    pub port: String,
+    /// Line speed (default: the profile's).
+    #[arg(long)]
+    pub baud: Option<u32>,
+    /// Constant correction dx,dy,dz,rx,ry,rz in mm and degrees (rotation as an axis-angle
+    /// vector), sent with every reply.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, default_values_t = [0.0; 6])]
+    pub correction: Vec<f64>,
+    /// System configuration file (the embedded default otherwise).
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+    /// Stop after this many seconds (ALT_OFF first); run until Ctrl-C otherwise.
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Send this terminal command once the link is up and print the answer (e.g. WHERE).
+    #[arg(long)]
+    pub terminal: Vec<String>,
+    /// Exit non-zero unless: no missed reply, no CRC error, p99 of |request period - tick|
+    /// under 1 ms (the soak target).
+    #[arg(long)]
+    pub check: bool,
+    /// Do not print counters every second.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(a: LinkArgs) -> Result<ExitCode> {
+    let cfg = SystemConfig::load(a.config.as_deref())?;
+    let profile = cfg.link.profile.clone();
+    let baud = a.baud.unwrap_or(profile.baud);
+    let v: [f64; 6] = a
+        .correction
+        .clone()
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("--correction needs 6 numbers"))?;
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        anyhow::bail!("--correction component {} is not a finite number", i + 1);
+    }
+    let correction = Correction::from_mm_deg(v);
+    let mut d = HostDriver::open_with_baud(&a.port, baud, &profile)
+        .with_context(|| format!("opening {}", a.port))?;
+    let tick_ns = (profile.tick_ms * 1e6) as u64;
+    let mut dev = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)?;
+    let start = monotonic_ns();
+    let end = a.duration_s.map(|s| start + (s * 1e9) as u64);
+    let mut next_print = start + 1_000_000_000;
+    let mut last: Option<(u16, u64)> = None;
+    let mut terminal_sent = false;
+    let mut term = [0u8; 4096];
+    let mut ended_off = false;
+    let mut alter_ends = Vec::new();
+    println!(
+        "servo link: {} at {} baud, correction {:?} (mm, deg)",
+        a.port, baud, v
+    );
+    loop {
+        let now = monotonic_ns();
+        if let Some(e) = end
+            && now >= e
+            && !ended_off
+        {
+            let _ = d.end_alter();
+            ended_off = true;
+        }
+        if ended_off && now >= end.unwrap_or(0) + 200_000_000 {
+            break;
+        }
+        let deadline = next_print.min(
+            end.map(|e| if ended_off { e + 200_000_000 } else { e })
+                .unwrap_or(u64::MAX),
+        );
+        match d.poll(deadline)? {
+            Event::Request {
+                tick, received_ns, ..
+            } => {
+                d.reply(tick, &correction)?;
+                if let Some((t, at)) = last
+                    && tick == t.wrapping_add(1)
+                {
+                    let period = received_ns.saturating_sub(at);
+                    let _ = dev.record(period.abs_diff(tick_ns).max(1));
+                }
+                last = Some((tick, received_ns));
+            }
+            Event::LinkUp => {
+                println!("link up");
+                if !terminal_sent {
+                    for cmd in &a.terminal {
+                        d.send_terminal(format!("{cmd}\r").as_bytes())?;
+                    }
+                    terminal_sent = true;
+                }
+            }
+            Event::LinkRestarted => {
+                println!("link restarted");
+                last = None;
+            }
+            Event::AlterEnded { code } => {
+                println!("ALTER ended, code {code}");
+                alter_ends.push(code);
+                last = None;
+            }
+            Event::Terminal => {
+                let n = d.read_terminal(&mut term);
+                print!("{}", String::from_utf8_lossy(&term[..n]));
+            }
+            Event::Idle => {}
+        }
+        if monotonic_ns() >= next_print {
+            next_print += 1_000_000_000;
+            if !a.quiet {
+                let c = d.counters();
+                println!(
+                    "t={:.0}s requests {} replies {} late {} missed {} naks {}/{} crc {} resyncs {} restarts {}",
+                    (monotonic_ns() - start) as f64 * 1e-9,
+                    c.requests,
+                    c.replies,
+                    c.late_replies,
+                    c.missed_reported,
+                    c.naks_sent,
+                    c.naks_received,
+                    c.crc_errors,
+                    c.resyncs,
+                    c.link_restarts
+                );
+            }
+        }
+    }
+    let c = d.counters();
+    let us = |v: u64| v as f64 / 1000.0;
+    println!(
+        "summary: {:.1} s, requests {} replies {} late {} missed {} crc_errors {} naks {}/{} resyncs {} restarts {} alter_ends {:?}",
+        (monotonic_ns() - start) as f64 * 1e-9,
+        c.requests,
+        c.replies,
+        c.late_replies,
+        c.missed_reported,
+        c.crc_errors,
+        c.naks_sent,
+        c.naks_received,
+        c.resyncs,
+        c.link_restarts,
+        alter_ends
+    );
+    println!(
+        "request period deviation from {} ms: p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us over {} periods",
+        profile.tick_ms,
+        us(dev.value_at_quantile(0.5)),
+        us(dev.value_at_quantile(0.99)),
+        us(dev.value_at_quantile(0.999)),
+        us(dev.max()),
+        dev.len()
+    );
+    if a.check {
+        let ok = c.missed_reported == 0
+            && c.crc_errors == 0
+            && dev.len() > 0
+            && dev.value_at_quantile(0.99) < 1_000_000;
+        println!("check: {}", if ok { "PASS" } else { "FAIL" });
+        return Ok(if ok {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        });
+    }
+    Ok(ExitCode::SUCCESS)
+}
