@@ -8,11 +8,13 @@
 //! - [`estimate`]: the pose estimators behind [`PoseEstimator`] and the centroid-bias correction.
 //! - [`tracker`]: the per-frame entry point with tracking windows and field-only mode.
 
+pub mod baseline;
 pub mod error;
 pub mod estimate;
 pub mod extract;
 pub mod grid;
 pub mod image;
+pub mod scene;
 pub mod tracker;
 
 pub use error::{ImageError, Rejection};

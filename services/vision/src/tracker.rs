@@ -121,6 +121,12 @@ impl Tracker {
         self.estimator = estimate::make(kind, self.cfg.heuring_murray_iterations);
     }
 
+    /// Uses a custom estimator (for comparisons such as the linear Tsai solution).
+    pub fn set_estimator_boxed(&mut self, estimator: Box<dyn PoseEstimator>) {
+        self.cfg.estimator = estimator.kind();
+        self.estimator = estimator;
+    }
+
     /// Changes the reprojection RMS limit (pixels).
     pub fn set_max_rms_px(&mut self, limit: f64) {
         self.max_rms_px = limit;

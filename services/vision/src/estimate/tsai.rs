@@ -5,16 +5,38 @@
 //! The method divides by Ty, the object origin's Y in the camera frame, which is near zero when
 //! the target is centred in the image. The solve therefore puts the origin at the dot whose
 //! image is farthest from the camera's X-Z plane (a corner dot for a centred target) and moves
-//! the result back to the target frame. No allocation, no panic.
+//! the result back to the target frame.
+//!
+//! Near a fronto-parallel view the linear solution is weak whatever the origin: the tilt enters
+//! only through `r3 = sqrt(1 - r1^2 - r2^2)`, so centroid errors of hundredths of a pixel become
+//! tenths of a degree. The estimator therefore ends, as Willson's reference implementation does,
+//! with a Levenberg-Marquardt refinement of the six pose parameters; [`Tsai::linear`] gives the
+//! RAC alone. No allocation, no panic.
 
 use nalgebra::{Isometry3, Matrix3, SMatrix, Vector3};
 
 use super::{EstimatorKind, Observations, PoseEstimator, linalg};
 use crate::Rejection;
 
-/// The linear RAC solution (no iterative refinement).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Tsai;
+/// Tsai's RAC, then (unless [`Tsai::linear`]) the reference's final LM refinement.
+#[derive(Debug, Clone, Copy)]
+pub struct Tsai {
+    /// Refine the RAC solution by Levenberg-Marquardt, as the reference implementation does.
+    pub refine: bool,
+}
+
+impl Default for Tsai {
+    fn default() -> Self {
+        Self { refine: true }
+    }
+}
+
+impl Tsai {
+    /// The RAC alone, without the final refinement.
+    pub fn linear() -> Self {
+        Self { refine: false }
+    }
+}
 
 impl PoseEstimator for Tsai {
     fn kind(&self) -> EstimatorKind {
@@ -26,10 +48,15 @@ impl PoseEstimator for Tsai {
         obs: &Observations<'_>,
         _seed: Option<&Isometry3<f64>>,
     ) -> Result<Isometry3<f64>, Rejection> {
-        solve(obs).map_err(|reason| Rejection::PoseFailed {
+        let fail = |reason| Rejection::PoseFailed {
             estimator: "tsai",
             reason,
-        })
+        };
+        let rac = solve(obs).map_err(fail)?;
+        if !self.refine {
+            return Ok(rac);
+        }
+        super::refine::refine(obs, &rac, 20).ok_or(fail("refinement diverged"))
     }
 }
 
