@@ -25,6 +25,8 @@ enum Command {
     Config(cmd::config::ConfigCmd),
     /// Measure wake-up latency on a real-time core, like cyclictest (or a live link's period).
     Jitter(cmd::jitter::JitterArgs),
+    /// Percentile tables, .hgrm and plots of HdrHistogram interval logs.
+    Report(cmd::report::ReportArgs),
     /// Run the ALTER host driver alone against a VAL II or valii-sim (cable and link check, soak).
     Link(cmd::link::LinkArgs),
 }
@@ -34,6 +36,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Config(c) => cmd::config::run(c),
         Command::Jitter(a) => cmd::jitter::run(a),
+        Command::Report(a) => cmd::report::run(a),
         Command::Link(a) => cmd::link::run(a),
     };
     match result {

@@ -2,4 +2,5 @@
 
 pub mod config;
 pub mod jitter;
+pub mod report;
 pub mod link;
