@@ -189,18 +189,13 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     };
 
-    let driver = HostDriver::open(&port, &cfg.link.profile)
-        .with_context(|| format!("opening the ALTER link on {port}"))?;
-    eprintln!(
-        "servo-control: link on {port} at {} baud, controller {:?}",
-        cfg.link.profile.baud, cfg.control.controller
-    );
     let epoch_ns = servo_scenario::epoch_ns(monotonic_ns());
 
     // The RT thread.
     let rt_cfg = cfg.clone();
     let rt_counters = Arc::clone(&counters);
     let rt_stop = Arc::clone(&stop);
+    let port = port.clone();
     let (report_tx, report_rx) = mpsc::channel();
     let rt = thread::Builder::new()
         .name("control-rt".into())
@@ -211,10 +206,20 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                 Ok(r) => !r.complete() && rt_cfg.processes.control.on_refused == OnRefused::Stop,
                 Err(_) => true,
             };
-            let _ = report_tx.send(report);
             if refused_stop {
+                let _ = report_tx.send((report, Ok(())));
                 return None;
             }
+            // Open the link only once memory is locked and the thread is real-time: ALTER starts
+            // as soon as the link is up, and the first request must find us ready.
+            let driver = match HostDriver::open(&port, &rt_cfg.link.profile) {
+                Ok(d) => d,
+                Err(e) => {
+                    let _ = report_tx.send((report, Err(format!("opening the ALTER link on {port}: {e}"))));
+                    return None;
+                }
+            };
+            let _ = report_tx.send((report, Ok(())));
             let parts = RtParts {
                 link: DriverLink { driver },
                 core,
@@ -234,7 +239,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     let report = report_rx
         .recv()
         .context("the real-time thread died at start")?;
-    let (mlocked, fifo, cpu) = match &report {
+    let (mlocked, fifo, cpu) = match &report.0 {
         Ok(r) => {
             eprintln!("servo-control: real-time: {}", r.summary());
             (r.mlocked, r.sched_fifo, r.cpu)
@@ -368,9 +373,7 @@ fn ipc_thread(
         let mut last_flush = Instant::now();
         while !stop.load(Ordering::Relaxed) {
             // Wake on a pose event, or every 10 ms to serve telemetry.
-            listener
-                .timed_wait(|_| {}, Duration::from_millis(10))
-                .map_err(|e| ipc::IpcError::new(prefix, "pose listener", e))?;
+            ipc::wait(&listener, Duration::from_millis(10))?;
             let mut newest = None;
             while let Some(s) = sub
                 .receive()

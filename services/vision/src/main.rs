@@ -128,9 +128,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         if args.frames.is_some_and(|n| frames_seen >= n) {
             break;
         }
-        frame_events
-            .timed_wait(|_| {}, Duration::from_millis(100))
-            .map_err(|e| ipc::IpcError::new(prefix, "frame listener", e))?;
+        ipc::wait(&frame_events, Duration::from_millis(100))?;
         // The newest frame; older ones still queued are dropped unread.
         let mut newest = None;
         while let Some(s) = sub

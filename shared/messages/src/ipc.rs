@@ -62,6 +62,8 @@ fn name(full: &str) -> Result<ServiceName, IpcError> {
 
 /// Creates a node for this process (which also cleans up what dead nodes left behind).
 pub fn node(process_name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    // iceoryx2 warns on every start that no config file exists; we configure in code.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let n = NodeName::new(process_name).map_err(|e| IpcError::new(process_name, "invalid node name", e))?;
     NodeBuilder::new()
         .name(&n)
@@ -168,6 +170,17 @@ pub fn notifier(node: &Node<ipc::Service>, prefix: &str, leaf: &str) -> Result<N
         .notifier_builder()
         .create()
         .map_err(|e| IpcError::new(&service_name(prefix, leaf), "cannot create notifier", e))
+}
+
+/// Waits up to `timeout` for a notification on `listener`; true when one came. A signal that
+/// interrupts the wait (SIGTERM, SIGCHLD) is not an error: it returns false so that the caller
+/// can look at its stop flag.
+pub fn wait(listener: &Listener<ipc::Service>, timeout: core::time::Duration) -> Result<bool, IpcError> {
+    match listener.timed_wait(|_| {}, timeout) {
+        Ok(n) => Ok(n > 0),
+        Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(false),
+        Err(e) => Err(IpcError::new("listener", "wait failed", e)),
+    }
 }
 
 /// A listener on the event service paired with `leaf`.
