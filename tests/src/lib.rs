@@ -1,1 +1,81 @@
-//! Placeholder while the crate is written.
+//! Helpers of the end-to-end tests: where the binaries are, a configuration with a service
+//! prefix of its own (so tests never meet a running system), and running `servo` with a timeout.
+
+use std::{
+    path::{Path, PathBuf},
+    process::{Command, Output, Stdio},
+    sync::Mutex,
+    time::{Duration, Instant},
+};
+
+/// End-to-end tests share two cores with everything else: one at a time.
+pub static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// The folder of the workspace's binaries, for the profile these tests were built with.
+pub fn bin_dir() -> PathBuf {
+    let profile = if cfg!(debug_assertions) { "debug" } else { "release" };
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("target"));
+    target.join(profile)
+}
+
+/// A binary of the workspace; panics with the command to run when it was not built.
+pub fn binary(name: &str) -> PathBuf {
+    let p = bin_dir().join(name);
+    assert!(
+        p.exists(),
+        "{} is missing: build the binaries first (cargo build {}--workspace --bins), as tools/test.sh does",
+        p.display(),
+        if cfg!(debug_assertions) { "" } else { "--release " }
+    );
+    p
+}
+
+/// The embedded configuration with `edit` applied to its text and a unique service prefix,
+/// written into `dir`.
+pub fn config_file(dir: &Path, tag: &str, edit: impl Fn(String) -> String) -> PathBuf {
+    let prefix = format!("t{}-{tag}", std::process::id());
+    let text = servo_config::DEFAULT_TOML.replacen("service_prefix = \"servo\"", &format!("service_prefix = \"{prefix}\""), 1);
+    let text = edit(text);
+    servo_config::SystemConfig::from_toml_str(&text, "test config").expect("the test's configuration is valid");
+    let path = dir.join(format!("{tag}.toml"));
+    std::fs::write(&path, text).expect("write config");
+    path
+}
+
+/// Runs a command to its end, killing it after `limit`.
+pub fn run_with_timeout(cmd: &mut Command, limit: Duration) -> Output {
+    let child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+    let pid = child.id() as i32;
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    match rx.recv_timeout(limit) {
+        Ok(out) => out.expect("wait"),
+        Err(_) => {
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(pid, libc::SIGKILL) };
+            panic!("{cmd:?} did not finish within {limit:?}");
+        }
+    }
+}
+
+/// Waits until `cond` holds, up to `limit`.
+pub fn wait_for(limit: Duration, mut cond: impl FnMut() -> bool) -> bool {
+    let until = Instant::now() + limit;
+    while Instant::now() < until {
+        if cond() {
+            return true;
+        }
+        std::thread::park_timeout(Duration::from_millis(50));
+    }
+    cond()
+}
+
+/// Reads `report.json` of a run.
+pub fn report(out: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("report.json")).expect("report.json");
+    serde_json::from_str(&text).expect("report.json is JSON")
+}

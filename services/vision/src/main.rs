@@ -142,6 +142,11 @@ fn run(args: Args) -> anyhow::Result<()> {
         }
         let Some(frame) = newest else { continue };
         let receive_ns = monotonic_ns();
+        if frames_seen == 0 {
+            // Show where the frame is read from: the camera's shared-memory segment itself.
+            let at = servo_messages::shm::mapping_of(frame.payload().as_ptr());
+            eprintln!("servo-vision: first frame read in place at {}", at.as_deref().unwrap_or("an anonymous mapping"));
+        }
         frames_seen += 1;
         let h = *frame.user_header();
         let mut sample = PoseSampleV1 {

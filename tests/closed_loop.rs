@@ -1,0 +1,117 @@
+//! The closed loop end to end, started as a user starts it (`servo demo`): valii-sim over a
+//! pseudo-terminal, the synthetic camera, vision and the real-time control process.
+//!
+//! Pass rules are the issue's: the loop converges on the step and tracks the moving object,
+//! no reply is missed, the vision process killed with SIGKILL comes back and servoing resumes
+//! within a second with no correction above the per-tick limit, and the frame vision reads is
+//! the shared-memory sample itself. Where SCHED_FIFO or mlock are refused the run goes on
+//! degraded (the report says so) and the same rules hold.
+
+use std::{process::Command, time::Duration};
+
+use servo_integration::{ONE_AT_A_TIME, binary, config_file, report, run_with_timeout, wait_for};
+
+/// A shorter scenario than the demo's: the step at 2 s, the object moving from 8 s.
+fn short_scenario(text: String) -> String {
+    text.replacen("motion_start_s = 12.0", "motion_start_s = 8.0", 1)
+}
+
+#[test]
+fn converges_tracks_and_survives_vision_kills() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_file(dir.path(), "loop", short_scenario);
+    let out = dir.path().join("out");
+    let o = run_with_timeout(
+        Command::new(binary("servo")).args(["demo", "--duration", "30", "--kill-vision", "2", "--config"]).arg(&cfg).arg("--out").arg(&out),
+        Duration::from_secs(240),
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "servo demo failed:\n{stdout}\n{stderr}");
+    let r = report(&out);
+    eprintln!("{}", serde_json::to_string_pretty(&r).unwrap());
+    if r["rt"]["sched_fifo"] != true || r["rt"]["mlocked"] != true {
+        eprintln!("notice: SCHED_FIFO or mlock refused here; the run went on degraded: {}", r["rt"]);
+    }
+
+    let ticks = r["alter_ticks"].as_u64().unwrap();
+    assert!(ticks >= 900, "{ticks} ALTER ticks in 30 s");
+    assert_eq!(r["missed_replies"].as_u64(), Some(0), "missed replies");
+    assert_eq!(r["reply_failures"].as_u64(), Some(0), "replies not written");
+    assert!(r["pose_samples"].as_u64().unwrap() > 500, "pose samples: {}", r["pose_samples"]);
+
+    // Vision killed twice: back within a second each time.
+    assert_eq!(r["vision_kills"].as_u64(), Some(2));
+    assert!(r["vision_restarts"].as_u64().unwrap() >= 2, "vision restarts: {}", r["vision_restarts"]);
+    for back in r["poses_back_after_kill_s"].as_array().unwrap() {
+        let s = back.as_f64().expect("poses came back");
+        assert!(s < 1.0, "poses back after {s} s");
+    }
+    // Never a correction above the per-tick limit.
+    assert!(r["max_step_mm"].as_f64().unwrap() <= r["step_limit_mm"].as_f64().unwrap() + 1e-6);
+    assert!(r["max_step_deg"].as_f64().unwrap() <= r["step_limit_deg"].as_f64().unwrap() + 1e-6);
+
+    // Tracking the moving object.
+    let t = &r["tracking"];
+    assert!(t["samples"].as_u64().unwrap() > 100, "{t}");
+    assert!(t["rms_mm"].as_f64().unwrap() < 2.0, "tracking RMS {} mm", t["rms_mm"]);
+    assert!(t["rms_deg"].as_f64().unwrap() < 0.2, "tracking RMS {} deg", t["rms_deg"]);
+
+    // The files a user reads, readable.
+    for f in ["report.json", "telemetry.csv", "tracking.png", "latency.png", "reply.hlog", "tick_jitter.hlog", "pose_age.hlog", "vision.hlog", "frame_transport.hlog"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let reply = servo_latency::read_log(&out.join("reply.hlog")).expect("reply.hlog readable");
+    let h = reply.total(None).expect("reply intervals");
+    assert_eq!(h.len(), r["latency_us"]["reply"]["count"].as_u64().unwrap());
+    let csv = std::fs::read_to_string(out.join("telemetry.csv")).unwrap();
+    assert!(csv.lines().count() as u64 >= ticks.saturating_sub(5), "telemetry rows: {}", csv.lines().count());
+
+    // The vision process read the camera's shared-memory sample in place.
+    let vlog = std::fs::read_to_string(out.join("vision.log")).unwrap();
+    assert!(vlog.contains("read in place at /dev/shm/"), "vision.log:\n{vlog}");
+}
+
+#[test]
+fn killing_control_ends_alter_and_the_supervisor_says_so() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_file(dir.path(), "kill-control", |t| t);
+    let out = dir.path().join("out");
+    let prefix = format!("t{}-kill-control", std::process::id());
+    let status = std::env::temp_dir().join("servo").join(&prefix).join("status.json");
+    let child = Command::new(binary("servo"))
+        .args(["demo", "--duration", "60", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the system runs and control has a pid, then kill control from outside.
+    let mut control_pid = None;
+    let found = wait_for(Duration::from_secs(60), || {
+        let Ok(text) = std::fs::read_to_string(&status) else { return false };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else { return false };
+        if v["tick"].as_u64().unwrap_or(0) < 50 {
+            return false;
+        }
+        control_pid = v["processes"][0]["pid"].as_u64();
+        control_pid.is_some()
+    });
+    assert!(found, "the system did not start within 60 s");
+    // SAFETY: kill(2) on the control process this test started.
+    unsafe { libc::kill(control_pid.unwrap() as i32, libc::SIGKILL) };
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(child.wait_with_output());
+    });
+    let o = rx.recv_timeout(Duration::from_secs(60)).expect("servo demo stops once control is gone").unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "servo demo must fail loudly when control dies");
+    assert!(stderr.contains("CONTROL EXITED"), "{stderr}");
+    let r = report(&out);
+    assert!(r["failure"].as_str().is_some_and(|f| f.contains("signal 9")), "{}", r["failure"]);
+}
