@@ -223,11 +223,11 @@ impl Arm {
         let a2 = (-h / TAU.1).exp();
         let k = TAU.0 / (TAU.0 - TAU.1);
         for _ in 0..steps {
-            for i in 0..6 {
-                let e1 = self.x1[i] - u[i];
-                let e2 = self.x2[i] - u[i];
-                self.x1[i] = u[i] + e1 * a1;
-                self.x2[i] = u[i] + e2 * a2 + e1 * k * (a1 - a2);
+            for ((x1, x2), u) in self.x1.iter_mut().zip(self.x2.iter_mut()).zip(u.iter()) {
+                let e1 = *x1 - u;
+                let e2 = *x2 - u;
+                *x1 = u + e1 * a1;
+                *x2 = u + e2 * a2 + e1 * k * (a1 - a2);
             }
         }
         if let Ok(q) = kinematics::ik(&self.measured(), &self.joints) {

@@ -532,10 +532,9 @@ impl Valii {
         }
         self.requested = None;
         self.reply = None;
-        if self.phase == AlterPhase::On {
-            if let Err(_e) = self.arm.advance_path(dt_s, self.profile.frame) {
-                self.end_error(t, alter::ERR_LIMIT);
-            }
+        if self.phase == AlterPhase::On && self.arm.advance_path(dt_s, self.profile.frame).is_err()
+        {
+            self.end_error(t, alter::ERR_LIMIT);
         }
         if self.start_pending && self.ddcmp.is_running() && self.phase != AlterPhase::On {
             self.begin();

@@ -258,6 +258,9 @@ fn run() -> Result<()> {
             }
         }
     }
+    // The loop sleeps in ppoll: without this the kernel may add 50 us of timer slack.
+    // SAFETY: prctl with an integer argument.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
     let tick_ns = (s.profile.tick_ms * 1e6) as u64;
     let mut hist = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).context("histogram")?;
     let mut overruns = 0u64;
