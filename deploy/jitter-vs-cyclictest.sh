@@ -17,6 +17,7 @@ DURATION=${DURATION:-30}
 ROUNDS=${ROUNDS:-3}
 SERVO=${SERVO:-servo}
 OUT=${OUT:-$(mktemp -d)}
+mkdir -p "$OUT"
 command -v cyclictest >/dev/null || { echo "cyclictest not found: apt-get install rt-tests" >&2; exit 2; }
 
 echo "# $(uname -r), $(nproc) cores, cpu $CPU, SCHED_FIFO $PRIO, interval $INTERVAL us, ${DURATION} s per run, $ROUNDS rounds"

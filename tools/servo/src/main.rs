@@ -27,6 +27,8 @@ enum Command {
     Jitter(cmd::jitter::JitterArgs),
     /// Percentile tables, .hgrm and plots of HdrHistogram interval logs.
     Report(cmd::report::ReportArgs),
+    /// Check this machine for a hard-real-time deployment: PASS / WARN / FAIL per item.
+    RtCheck(cmd::rt_check::RtCheckArgs),
     /// Run the ALTER host driver alone against a VAL II or valii-sim (cable and link check, soak).
     Link(cmd::link::LinkArgs),
 }
@@ -37,6 +39,7 @@ fn main() -> ExitCode {
         Command::Config(c) => cmd::config::run(c),
         Command::Jitter(a) => cmd::jitter::run(a),
         Command::Report(a) => cmd::report::run(a),
+        Command::RtCheck(a) => cmd::rt_check::run(a),
         Command::Link(a) => cmd::link::run(a),
     };
     match result {

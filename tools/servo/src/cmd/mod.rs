@@ -3,4 +3,5 @@
 pub mod config;
 pub mod jitter;
 pub mod report;
+pub mod rt_check;
 pub mod link;
