@@ -88,8 +88,8 @@ impl GridFinder {
             .extend((0..blobs.len() as u32).filter(|&i| !blobs[i as usize].on_border));
         let n = self.cand.len();
         let border = blobs.len() - n;
-        if n < expected as usize {
-            return Err(if border > 0 && n + border >= expected as usize {
+        if n < 4 {
+            return Err(if border > 0 {
                 Rejection::CutByBorder {
                     found: n as u32,
                     expected,

@@ -1,0 +1,300 @@
+//! Dot extraction and grid ordering on rendered images: sub-pixel centres, the (row, col)
+//! order under rotation and perspective, other grid sizes and polarity, clutter and uneven
+//! light, and the rejections (never a guess).
+
+use nalgebra::{Isometry3, Point3};
+use servo_config::target::{Polarity, TargetSpec};
+use servo_models::CameraModel;
+use servo_vision::{
+    ExtractParams, Extractor, GrayImage, GridFinder, Rejection,
+    estimate::bias::centroid_bias,
+    scene::{camera, pose, renderer},
+};
+
+/// Blob centres in grid order, or the rejection.
+fn ordered(img: &[u8], cam: &CameraModel, target: &TargetSpec) -> Result<Vec<[f64; 2]>, Rejection> {
+    let g = GrayImage::packed(img, cam.width as usize, cam.height as usize).unwrap();
+    let mut ex = Extractor::new(ExtractParams::new(target.polarity));
+    let mut grid = GridFinder::new(target.rows, target.cols);
+    let blobs = ex
+        .extract(&g)
+        .map_err(|n| Rejection::TooManyCandidates { found: n, limit: 0 })?;
+    let order = grid.find(blobs, g.width(), g.height())?;
+    Ok(order
+        .iter()
+        .map(|&i| [blobs[i as usize].x, blobs[i as usize].y])
+        .collect())
+}
+
+/// True image of each dot's centre, plus the perspective bias of its centroid (pixels).
+fn truth(p: &Isometry3<f64>, cam: &CameraModel, target: &TargetSpec) -> Vec<([f64; 2], [f64; 2])> {
+    let mut v = Vec::new();
+    for r in 0..target.rows {
+        for c in 0..target.cols {
+            let o = target.dot_position(r, c);
+            let q = cam.project(&(p * Point3::new(o[0], o[1], 0.0))).unwrap();
+            let b = centroid_bias(p, [o[0], o[1]], target.dot_diameter_m / 2.0);
+            v.push((q, [b[0] * cam.fx, b[1] * cam.fy]));
+        }
+    }
+    v
+}
+
+fn max_err(found: &[[f64; 2]], t: &[([f64; 2], [f64; 2])], with_bias: bool) -> f64 {
+    found
+        .iter()
+        .zip(t)
+        .map(|(f, (q, b))| {
+            let e = if with_bias {
+                [q[0] + b[0], q[1] + b[1]]
+            } else {
+                *q
+            };
+            ((f[0] - e[0]).powi(2) + (f[1] - e[1]).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn centres_are_sub_pixel_and_the_bias_is_what_heikkila_says() {
+    let target = TargetSpec::default();
+    let cam = camera(640);
+    let mut r = renderer(cam, &target, 0.0, 0.8, 1);
+    let p = pose(0.45, 35.0, 30.0, 5.0, [0.0, 0.0]);
+    let found = ordered(&r.render_to_vec(&p), &cam, &target).unwrap();
+    let t = truth(&p, &cam, &target);
+    let with = max_err(&found, &t, true);
+    let without = max_err(&found, &t, false);
+    // Noise-free: the centroid is the biased image of the centre to a few hundredths of a pixel
+    // (the bias model ignores the lens distortion within a dot).
+    assert!(with < 0.04, "max error against centre + bias {with} px");
+    assert!(
+        without > 2.0 * with,
+        "the perspective bias is visible here: {without} vs {with}"
+    );
+    // With noise, still well sub-pixel.
+    let mut r = renderer(cam, &target, 4.0, 1.2, 2);
+    let found = ordered(&r.render_to_vec(&p), &cam, &target).unwrap();
+    assert!(max_err(&found, &t, true) < 0.1);
+}
+
+#[test]
+fn order_follows_the_target_under_rotation_and_perspective() {
+    let target = TargetSpec::default();
+    let cam = camera(640);
+    let mut r = renderer(cam, &target, 2.0, 0.8, 3);
+    for roll in [-42.0, -30.0, -10.0, 0.0, 15.0, 30.0, 42.0] {
+        for (tilt, az) in [(0.0, 0.0), (30.0, 0.0), (35.0, 90.0), (25.0, 225.0)] {
+            let p = pose(0.6, tilt, az, roll, [0.01, -0.01]);
+            let found = ordered(&r.render_to_vec(&p), &cam, &target)
+                .unwrap_or_else(|e| panic!("roll {roll} tilt {tilt} az {az}: {e}"));
+            let t = truth(&p, &cam, &target);
+            assert!(
+                max_err(&found, &t, true) < 0.15,
+                "roll {roll} tilt {tilt} az {az}"
+            );
+        }
+    }
+}
+
+#[test]
+fn other_grids_and_light_dots() {
+    let cam = camera(640);
+    for target in [
+        TargetSpec {
+            rows: 6,
+            cols: 6,
+            spacing_m: 0.025,
+            dot_diameter_m: 0.012,
+            polarity: Polarity::Dark,
+        },
+        TargetSpec {
+            rows: 4,
+            cols: 7,
+            spacing_m: 0.03,
+            dot_diameter_m: 0.015,
+            polarity: Polarity::Dark,
+        },
+        TargetSpec {
+            rows: 7,
+            cols: 4,
+            spacing_m: 0.03,
+            dot_diameter_m: 0.015,
+            polarity: Polarity::Light,
+        },
+        TargetSpec {
+            rows: 3,
+            cols: 3,
+            spacing_m: 0.05,
+            dot_diameter_m: 0.03,
+            polarity: Polarity::Light,
+        },
+    ] {
+        let mut r = renderer(cam, &target, 2.0, 0.8, 4);
+        for (dist, roll) in [(0.45, 20.0), (0.7, -25.0)] {
+            let p = pose(dist, 25.0, 60.0, roll, [0.0, 0.0]);
+            let found = ordered(&r.render_to_vec(&p), &cam, &target).unwrap_or_else(|e| {
+                panic!(
+                    "{}x{} {:?} at {dist}: {e}",
+                    target.rows, target.cols, target.polarity
+                )
+            });
+            assert!(max_err(&found, &truth(&p, &cam, &target), true) < 0.15);
+        }
+    }
+}
+
+#[test]
+fn a_target_small_in_a_large_image_and_one_filling_it() {
+    let target = TargetSpec::default();
+    let cam = camera(1280);
+    let mut r = renderer(cam, &target, 2.0, 1.0, 5);
+    for (dist, off) in [(2.5, [0.3, -0.2]), (0.55, [0.0, 0.0])] {
+        let p = pose(dist, 20.0, 10.0, 10.0, off);
+        let found = ordered(&r.render_to_vec(&p), &cam, &target)
+            .unwrap_or_else(|e| panic!("{dist} m: {e}"));
+        assert!(
+            max_err(&found, &truth(&p, &cam, &target), true) < 0.15,
+            "{dist} m"
+        );
+    }
+}
+
+/// Dark clutter drawn into a rendered image: text-like strokes (a label), a filled square, a
+/// ring, a big blob, small specks, and a dark frame edge.
+fn clutter(img: &mut [u8], w: usize, h: usize, seed: u64) {
+    use rand::{Rng, SeedableRng, rngs::StdRng};
+    let mut rng = StdRng::seed_from_u64(seed);
+    let put = |x: i64, y: i64, v: u8, img: &mut [u8]| {
+        if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+            img[y as usize * w + x as usize] = v;
+        }
+    };
+    // A label below the grid: strokes of letters.
+    for k in 0..14 {
+        let x0 = 180 + k * 20;
+        for t in 0..14 {
+            put(x0 + (t % 3) as i64, 440 + t, 40, img);
+            put(x0 + t / 2, 440 + (t % 2) * 13, 40, img);
+        }
+    }
+    // A filled square, a ring and a big blob in the corners.
+    for y in 20..44 {
+        for x in 20..44 {
+            put(x, y, 35, img);
+        }
+    }
+    for a in 0..360 {
+        let (s, c) = (a as f64).to_radians().sin_cos();
+        for rr in [11.0, 12.0, 13.0] {
+            put(600 + (rr * c) as i64 - 20, 40 + (rr * s) as i64, 30, img);
+        }
+    }
+    for y in 380..470 {
+        for x in 540..630 {
+            if (x - 585) * (x - 585) + (y - 425) * (y - 425) < 40 * 40 {
+                put(x, y, 20, img);
+            }
+        }
+    }
+    // Specks.
+    for _ in 0..60 {
+        let (x, y) = (rng.random_range(0..w as i64), rng.random_range(0..h as i64));
+        put(x, y, 10, img);
+        put(x + 1, y, 10, img);
+    }
+    // A dark edge on the left (a table edge, say).
+    for y in 0..h as i64 {
+        for x in 0..6 {
+            put(x, y, 15, img);
+        }
+    }
+}
+
+#[test]
+fn clutter_labels_blur_noise_and_uneven_light() {
+    let target = TargetSpec::default();
+    let cam = camera(640);
+    let mut opts = servo_vision::scene::synthetic(5.0, 1.6, 9);
+    opts.vignetting = 0.6;
+    let mut r = servo_models::Renderer::new(cam, target.clone(), &opts);
+    for (k, roll) in [-15.0, 0.0, 20.0].into_iter().enumerate() {
+        let p = pose(0.7, 20.0, 45.0 * k as f64, roll, [0.0, -0.01]);
+        let mut img = r.render_to_vec(&p);
+        clutter(&mut img, 640, 480, k as u64);
+        let found = ordered(&img, &cam, &target).unwrap_or_else(|e| panic!("roll {roll}: {e}"));
+        assert!(
+            max_err(&found, &truth(&p, &cam, &target), true) < 0.2,
+            "roll {roll}"
+        );
+    }
+}
+
+#[test]
+fn rejections_name_the_reason() {
+    let target = TargetSpec::default();
+    let cam = camera(640);
+    let mut r = renderer(cam, &target, 2.0, 0.8, 6);
+    // Nothing there.
+    let blank = vec![200u8; 640 * 480];
+    assert!(matches!(
+        ordered(&blank, &cam, &target),
+        Err(Rejection::TooFewDots { found: 0, .. })
+    ));
+    // Target half out of the image.
+    let img = r.render_to_vec(&pose(0.5, 0.0, 0.0, 0.0, [0.15, 0.0]));
+    let e = ordered(&img, &cam, &target).unwrap_err();
+    assert!(matches!(e, Rejection::CutByBorder { .. }), "{e}");
+    // Rotated by 45 degrees: which corner is (0, 0) cannot be said.
+    let img = r.render_to_vec(&pose(0.6, 0.0, 0.0, 45.0, [0.0, 0.0]));
+    let e = ordered(&img, &cam, &target).unwrap_err();
+    assert!(matches!(e, Rejection::AmbiguousOrientation { .. }), "{e}");
+    // Two targets side by side.
+    let a = r.render_to_vec(&pose(0.9, 0.0, 0.0, 0.0, [-0.1, 0.0]));
+    let b = r.render_to_vec(&pose(0.9, 0.0, 0.0, 0.0, [0.1, 0.0]));
+    let two: Vec<u8> = a.iter().zip(&b).map(|(x, y)| *x.min(y)).collect();
+    let e = ordered(&two, &cam, &target).unwrap_err();
+    assert!(matches!(e, Rejection::AmbiguousGrid { .. }), "{e}");
+    // A 5 x 5 grid is not a 4 x 4 target, nor a 6 x 6 one.
+    let img = r.render_to_vec(&pose(0.6, 10.0, 0.0, 0.0, [0.0, 0.0]));
+    let small = TargetSpec {
+        rows: 4,
+        cols: 4,
+        ..target.clone()
+    };
+    assert!(matches!(
+        ordered(&img, &cam, &small),
+        Err(Rejection::AmbiguousGrid { .. } | Rejection::GridSize { .. })
+    ));
+    let big = TargetSpec {
+        rows: 6,
+        cols: 6,
+        ..target.clone()
+    };
+    assert!(matches!(
+        ordered(&img, &cam, &big),
+        Err(Rejection::TooFewDots { .. })
+    ));
+    // 4 x 6 seen as 6 x 4: the rotation would be beyond 45 degrees.
+    let wide = TargetSpec {
+        rows: 4,
+        cols: 6,
+        spacing_m: 0.03,
+        dot_diameter_m: 0.015,
+        polarity: Polarity::Dark,
+    };
+    let mut rw = renderer(cam, &wide, 2.0, 0.8, 6);
+    let img = rw.render_to_vec(&pose(0.6, 0.0, 0.0, 90.0, [0.0, 0.0]));
+    let e = ordered(&img, &cam, &wide).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            Rejection::GridSize {
+                rows: 6,
+                cols: 4,
+                ..
+            }
+        ),
+        "{e}"
+    );
+}
