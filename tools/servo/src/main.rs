@@ -31,6 +31,8 @@ enum Command {
     RtCheck(cmd::rt_check::RtCheckArgs),
     /// Run the ALTER host driver alone against a VAL II or valii-sim (cable and link check, soak).
     Link(cmd::link::LinkArgs),
+    /// Find the dot target in one image and print its pose in the camera frame.
+    Pose(cmd::pose::PoseArgs),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +43,7 @@ fn main() -> ExitCode {
         Command::Report(a) => cmd::report::run(a),
         Command::RtCheck(a) => cmd::rt_check::run(a),
         Command::Link(a) => cmd::link::run(a),
+        Command::Pose(a) => cmd::pose::run(a),
     };
     match result {
         Ok(code) => code,

@@ -5,3 +5,4 @@ pub mod jitter;
 pub mod report;
 pub mod rt_check;
 pub mod link;
+pub mod pose;
