@@ -102,6 +102,8 @@ pub struct Valii {
     requested: Option<u16>,
     reply: Option<(u16, [i16; 6], u64)>,
     latest_host: Option<([i16; 6], u64)>,
+    /// Host-timed mode: the host has started streaming (misses count from then on).
+    host_streaming: bool,
     misses: u16,
     status_next: u8,
     stall_left: u32,
@@ -171,6 +173,7 @@ impl Valii {
             requested: None,
             reply: None,
             latest_host: None,
+            host_streaming: false,
             misses: 0,
             status_next: 0,
             stall_left: 0,
@@ -366,6 +369,7 @@ impl Valii {
         }
         if self.profile.timing_master == TimingMaster::Host {
             self.latest_host = Some((d.counts, t));
+            self.host_streaming = true;
             return;
         }
         match self.deadline_of(d.tick) {
@@ -414,6 +418,7 @@ impl Valii {
         self.requested = None;
         self.reply = None;
         self.latest_host = None;
+        self.host_streaming = false;
         self.counters.alter_starts += 1;
         self.arm.set_path_running(true);
     }
@@ -523,7 +528,7 @@ impl Valii {
                     }
                     other => {
                         self.latest_host = other;
-                        if self.alter_ticks > 0 {
+                        if self.host_streaming {
                             self.miss(t);
                         }
                     }

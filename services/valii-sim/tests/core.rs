@@ -306,3 +306,37 @@ fn terminal_where_and_status() {
         "{joints:?}"
     );
 }
+
+#[test]
+fn host_timed_mode_applies_the_newest_correction_each_tick() {
+    let mut h = Harness::new(settings(|s| {
+        s.profile.timing_master = servo_config::link::TimingMaster::Host
+    }));
+    let x0 = h.sim.arm().measured().translation.vector.x;
+    // Let the link come up, then stream one correction per tick, 10 ms after each tick.
+    h.run(100 * MS, MS, |_| None);
+    assert_eq!(
+        h.sim.counters().requests,
+        0,
+        "no requests in host-timed mode"
+    );
+    let mut next = h.next_tick + 10 * MS;
+    for _ in 0..50 {
+        let until = next - h.t;
+        h.run(until, MS, |_| None);
+        let tick = h.host.next_own_tick();
+        h.host
+            .reply(
+                h.t,
+                tick,
+                &Correction::from_mm_deg([0.2, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            )
+            .unwrap();
+        next += h.tick_ns;
+    }
+    h.run(300 * MS, MS, |_| None);
+    let c = h.sim.counters();
+    assert_eq!(c.applied, 50, "{c:?}");
+    let dx = h.sim.arm().measured().translation.vector.x - x0;
+    assert!((dx - 0.010).abs() < 1e-6, "moved {dx}");
+}

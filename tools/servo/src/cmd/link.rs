@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use hdrhistogram::Histogram;
 use servo_config::SystemConfig;
+use servo_config::link::TimingMaster;
 use servo_link::{Correction, Event, HostDriver, monotonic_ns};
 
 #[derive(Debug, Args)]
@@ -39,6 +40,10 @@ pub struct LinkArgs {
     /// Do not print counters every second.
     #[arg(long)]
     pub quiet: bool,
+    /// Run at normal priority (by default the driver takes `[processes.control]`: its core,
+    /// SCHED_FIFO priority and locked memory, as the control process's real-time thread does).
+    #[arg(long)]
+    pub no_rt: bool,
 }
 
 pub fn run(a: LinkArgs) -> Result<ExitCode> {
@@ -56,6 +61,14 @@ pub fn run(a: LinkArgs) -> Result<ExitCode> {
     let correction = Correction::from_mm_deg(v);
     let mut d = HostDriver::open_with_baud(&a.port, baud, &profile)
         .with_context(|| format!("opening {}", a.port))?;
+    if !a.no_rt {
+        match servo_rt::setup::apply(&cfg.processes.control) {
+            Ok(r) => eprintln!("servo link: real-time setup: {}", r.summary()),
+            Err(e) => {
+                eprintln!("servo link: notice: real-time setup refused ({e}); running without it")
+            }
+        }
+    }
     let tick_ns = (profile.tick_ms * 1e6) as u64;
     let mut dev = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)?;
     let start = monotonic_ns();
@@ -66,6 +79,9 @@ pub fn run(a: LinkArgs) -> Result<ExitCode> {
     let mut term = [0u8; 4096];
     let mut ended_off = false;
     let mut alter_ends = Vec::new();
+    // Host-timed profile: the host streams ALT_DATA on its own clock once the link is up.
+    let host_timed = profile.timing_master == TimingMaster::Host;
+    let mut next_send: Option<u64> = None;
     println!(
         "servo link: {} at {} baud, correction {:?} (mm, deg)",
         a.port, baud, v
@@ -82,7 +98,19 @@ pub fn run(a: LinkArgs) -> Result<ExitCode> {
         if ended_off && now >= end.unwrap_or(0) + 200_000_000 {
             break;
         }
-        let deadline = next_print.min(
+        if let Some(t) = next_send
+            && now >= t
+            && !ended_off
+        {
+            let tick = d.next_own_tick();
+            d.reply(tick, &correction)?;
+            let mut n = t + tick_ns;
+            while n <= now {
+                n += tick_ns;
+            }
+            next_send = Some(n);
+        }
+        let deadline = next_send.unwrap_or(u64::MAX).min(next_print).min(
             end.map(|e| if ended_off { e + 200_000_000 } else { e })
                 .unwrap_or(u64::MAX),
         );
@@ -101,6 +129,9 @@ pub fn run(a: LinkArgs) -> Result<ExitCode> {
             }
             Event::LinkUp => {
                 println!("link up");
+                if host_timed {
+                    next_send = Some(monotonic_ns() + tick_ns);
+                }
                 if !terminal_sent {
                     for cmd in &a.terminal {
                         d.send_terminal(format!("{cmd}\r").as_bytes())?;
