@@ -19,6 +19,8 @@ pub enum RtStep {
     SetFifo,
     /// clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME).
     Sleep,
+    /// Holding /dev/cpu_dma_latency (PM QoS).
+    CpuLatency,
 }
 
 impl fmt::Display for RtStep {
@@ -30,6 +32,7 @@ impl fmt::Display for RtStep {
             RtStep::PinCpu => "CPU pinning",
             RtStep::SetFifo => "SCHED_FIFO",
             RtStep::Sleep => "clock_nanosleep",
+            RtStep::CpuLatency => "PM QoS cpu latency",
         })
     }
 }

@@ -8,13 +8,15 @@
 //! configuration's `on_refused`).
 //!
 //! Order at start (see `docs/DEPLOY.md`): [`lock_memory`], create everything the loop needs,
-//! [`prefault_stack`], [`pin_to_cpu`], [`set_fifo`], then loop on [`PeriodicTimer::wait`].
+//! [`prefault_stack`], [`pin_to_cpu`], [`set_fifo`], hold a [`CpuLatencyGuard`] (no deep idle
+//! states while the process runs, as cyclictest does), then loop on [`PeriodicTimer::wait`].
 //! [`monotonic_ns`] and [`PeriodicTimer::wait`] are safe in the loop: they never allocate, lock
 //! or panic.
 
 pub mod clock;
 pub mod error;
 pub mod memory;
+pub mod pm_qos;
 pub mod sched;
 pub mod setup;
 pub mod timer;
@@ -22,6 +24,7 @@ pub mod timer;
 pub use clock::monotonic_ns;
 pub use error::{RtError, RtStep};
 pub use memory::{lock_memory, prefault_stack, unlock_memory};
+pub use pm_qos::CpuLatencyGuard;
 pub use sched::{pin_to_cpu, set_fifo, set_normal};
 pub use setup::{RtReport, RtSetup, apply};
 pub use timer::{PeriodicTimer, Wake};

@@ -57,6 +57,10 @@ pub struct JitterArgs {
     /// No live line.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Let the cores enter deep idle states while measuring (cyclictest's --laptop); by
+    /// default /dev/cpu_dma_latency is held at 0 as cyclictest and the control process do.
+    #[arg(long)]
+    pub allow_idle: bool,
     /// Give up instead of measuring degraded when mlockall, pinning or SCHED_FIFO is refused.
     #[arg(long)]
     pub strict: bool,
@@ -93,6 +97,8 @@ pub struct JitterResult {
     pub dropped: u64,
     pub rt: RtReport,
     pub mlocked: bool,
+    /// The PM QoS wake-up latency limit held, us (None: not held).
+    pub pm_qos_us: Option<i32>,
     pub cpu: Option<usize>,
     pub priority: Option<i32>,
     pub interval_us: u64,
@@ -165,6 +171,18 @@ pub fn measure(
         Err(e) => return Err(e.into()),
     };
 
+    let pm_qos = if args.allow_idle {
+        None
+    } else {
+        match servo_rt::CpuLatencyGuard::hold(0) {
+            Ok(g) => Some(g),
+            Err(e) if e.is_refusal() && !args.strict => {
+                eprintln!("servo jitter: {e} (measuring with idle states allowed)");
+                None
+            }
+            Err(e) => return Err(e.into()),
+        }
+    };
     let mut builder = LatencyLogBuilder::new()
         .interval(Duration::from_secs(1))
         .comment(format!(
@@ -237,6 +255,8 @@ pub fn measure(
     let load_desc = load.as_ref().map(|l| (l.kind, l.threads()));
     drop(load);
     let summary = logger.finish()?;
+    let pm_qos_us = pm_qos.as_ref().map(|g| g.max_us);
+    drop(pm_qos);
     if mlocked {
         let _ = servo_rt::unlock_memory();
     }
@@ -256,6 +276,7 @@ pub fn measure(
         priority: if report.sched_fifo { priority } else { None },
         rt: report,
         mlocked,
+        pm_qos_us,
         interval_us: args.interval_us,
         duration_s: args.duration_s,
         load: load_desc,
@@ -302,6 +323,7 @@ pub fn to_json(r: &JitterResult) -> serde_json::Value {
         "cpu": r.cpu,
         "priority": r.priority,
         "mlocked": r.mlocked,
+        "cpu_dma_latency_us": r.pm_qos_us,
         "load": r.load.map(|(k, n)| format!("{} x{n}", format!("{k:?}").to_lowercase())),
         "refusals": r.rt.refusals,
         "hlog": r.hlog.as_ref().map(|p| p.display().to_string()),
@@ -311,7 +333,7 @@ pub fn to_json(r: &JitterResult) -> serde_json::Value {
 pub fn table(r: &JitterResult) -> String {
     let l = &r.latency;
     let mut s = format!(
-        "servo jitter: {} samples, interval {} us, {} s, cpu {}, {}, {}, load {}\n",
+        "servo jitter: {} samples, interval {} us, {} s, cpu {}, {}, {}, {}, load {}\n",
         l.count,
         r.interval_us,
         r.duration_s,
@@ -319,6 +341,10 @@ pub fn table(r: &JitterResult) -> String {
         r.priority
             .map_or("SCHED_OTHER".into(), |p| format!("SCHED_FIFO {p}")),
         if r.mlocked { "mlocked" } else { "not mlocked" },
+        r.pm_qos_us
+            .map_or("idle states allowed".into(), |u| format!(
+                "cpu_dma_latency {u}"
+            )),
         r.load.map_or("none".into(), |(k, n)| format!(
             "{} x{n}",
             format!("{k:?}").to_lowercase()
