@@ -340,3 +340,64 @@ fn host_timed_mode_applies_the_newest_correction_each_tick() {
     let dx = h.sim.arm().measured().translation.vector.x - x0;
     assert!((dx - 0.010).abs() < 1e-6, "moved {dx}");
 }
+
+#[test]
+fn dropped_bytes_cost_cycles_but_the_link_recovers() {
+    let mut h = Harness::new(settings(|s| {
+        s.sim.faults.drop_byte_probability = 0.003;
+        s.profile.max_consecutive_misses = 1000;
+    }));
+    h.run(10_000 * MS, MS, |_| Some(Correction::ZERO));
+    let c = h.sim.counters();
+    assert!(c.missed > 0, "{c:?}");
+    assert!(c.applied > 250, "{c:?}");
+    assert_eq!(h.sim.phase(), AlterPhase::On);
+}
+
+#[test]
+fn delayed_bytes_make_every_reply_late() {
+    // 5 ms more on the way to the host: the request arrives at 14.4 ms, the reply at 27.9 ms.
+    let mut h = Harness::new(settings(|s| s.sim.faults.delay_ms = 5.0));
+    h.run(1_000 * MS, 0, |_| Some(Correction::ZERO));
+    assert_eq!(h.sim.counters().applied, 0);
+    assert!(h.ended_with(alter::ERR_DEADLINE));
+}
+
+#[test]
+fn terminal_command_starts_alter_when_so_configured() {
+    let mut h = Harness::new(settings(|s| {
+        s.profile.start = servo_config::link::AlterStart::TerminalCommand
+    }));
+    h.run(500 * MS, MS, |_| Some(Correction::ZERO));
+    assert_eq!(h.sim.phase(), AlterPhase::Off);
+    assert_eq!(h.sim.counters().requests, 0);
+    let t = h.t;
+    h.host.send_terminal(t, b"ALTER\r").unwrap();
+    h.run(500 * MS, MS, |_| Some(Correction::ZERO));
+    assert_eq!(h.sim.phase(), AlterPhase::On);
+    assert!(h.sim.counters().requests > 10);
+    assert_eq!(h.sim.counters().missed, 0);
+}
+
+#[test]
+fn tool_frame_corrections_move_along_the_tool_axes() {
+    let mut h = Harness::new(settings(|s| {
+        s.profile.frame = servo_config::link::AlterFrame::Tool
+    }));
+    let start = h.sim.arm().commanded();
+    let mut n = 0;
+    h.run(500 * MS, MS, |_| {
+        n += 1;
+        Some(if n <= 5 {
+            Correction::from_mm_deg([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+        } else {
+            Correction::ZERO
+        })
+    });
+    let moved = h.sim.arm().commanded().translation.vector - start.translation.vector;
+    let tool_z = start.rotation * nalgebra::Vector3::z();
+    assert!(
+        (moved - tool_z * 0.005).norm() < 1e-9,
+        "moved {moved:?}, tool z {tool_z:?}"
+    );
+}

@@ -48,7 +48,7 @@ fn alter_cycles_do_not_allocate() {
     host.start(t).unwrap();
     ctl.start(t, &mut ctl_tx).unwrap();
     let mut replies = 0u64;
-    let mut cycle = |t: u64,
+    let cycle = |t: u64,
                      tick: u16,
                      host: &mut HostLink,
                      ctl: &mut Ddcmp,

@@ -202,7 +202,7 @@ pub fn run(a: LinkArgs) -> Result<ExitCode> {
     if a.check {
         let ok = c.missed_reported == 0
             && c.crc_errors == 0
-            && dev.len() > 0
+            && !dev.is_empty()
             && dev.value_at_quantile(0.99) < 1_000_000;
         println!("check: {}", if ok { "PASS" } else { "FAIL" });
         return Ok(if ok {
