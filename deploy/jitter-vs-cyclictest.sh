@@ -50,4 +50,26 @@ def q(f):
 print("%-6s %-12s %10d %10.1f %10.1f %10.1f %10.1f" % (sys.argv[2], "cyclictest", total, mn, q(0.5), q(0.99), mx))
 PY
 done
+# Pooled over the rounds (the load of a shared machine changes from run to run).
+cat "$OUT"/servo-*.hlog > "$OUT/servo-pooled.hlog"
+"$SERVO" report --json "$OUT/servo-pooled.hlog" | python3 -c '
+import json, sys
+j = json.loads(sys.stdin.readline())
+print("%-6s %-12s %10d %10.1f %10.1f %10.1f %10.1f" % ("all", "servo", j["count"], j["min"] / 1e3, j["p50"] / 1e3, j["p99"] / 1e3, j["max"] / 1e3))'
+cat "$OUT"/cyclictest-*.txt | python3 -c '
+import sys, collections
+bins, mins, maxs = collections.Counter(), [], []
+for line in sys.stdin:
+    if line.startswith("# Max Latencies:"): maxs.append(int(line.split()[-1]))
+    elif line.startswith("# Min Latencies:"): mins.append(int(line.split()[-1]))
+    elif not line.startswith("#") and line.strip():
+        us, n = line.split()[:2]; bins[int(us)] += int(n)
+total = sum(bins.values())
+def q(f):
+    c = 0
+    for us in sorted(bins):
+        c += bins[us]
+        if c >= f * total: return us
+    return max(maxs)
+print("%-6s %-12s %10d %10.1f %10.1f %10.1f %10.1f" % ("all", "cyclictest", total, min(mins), q(0.5), q(0.99), max(maxs)))'
 echo "# raw results in $OUT"
