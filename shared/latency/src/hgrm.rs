@@ -125,8 +125,9 @@ fn sub_bucket_count(sigfig: u8) -> u64 {
     1u64 << (half_magnitude + 1)
 }
 
-/// `x` with `decimals` decimals, rounded half-up on its exact binary value (Java's
-/// `Formatter`), not half-to-even. Infinity and NaN as Java prints them.
+/// `x` with `decimals` decimals as Java's `Formatter` prints it: half-up rounding of the
+/// shortest decimal representation (Rust's `{:.N}` rounds the exact binary value half-to-even,
+/// which differs on ties). Infinity and NaN as Java prints them.
 pub fn half_up(x: f64, decimals: usize) -> String {
     if x.is_nan() {
         return "NaN".into();
@@ -138,12 +139,19 @@ pub fn half_up(x: f64, decimals: usize) -> String {
             "-Infinity".into()
         };
     }
-    // Rust prints the exact decimal expansion for any precision; 1100 digits cover any f64.
-    let exact = format!("{:.1100}", x.abs());
-    let (int_part, frac_part) = exact.split_once('.').unwrap_or((&exact, ""));
+    // Java's Formatter rounds the shortest decimal that identifies the double (the digits of
+    // Double.toString), not its exact binary value; Rust's Display gives those digits, never
+    // with an exponent.
+    let shortest = format!("{}", x.abs());
+    let (int_part, frac_part) = shortest.split_once('.').unwrap_or((&shortest, ""));
     let mut digits: Vec<u8> = int_part
         .bytes()
-        .chain(frac_part.bytes().take(decimals))
+        .chain(
+            frac_part
+                .bytes()
+                .chain(std::iter::repeat(b'0'))
+                .take(decimals),
+        )
         .map(|b| b - b'0')
         .collect();
     let round_up = frac_part
@@ -194,6 +202,10 @@ mod tests {
         assert_eq!(half_up(-1.25, 1), "-1.3");
         assert_eq!(half_up(1.0, 2), "1.00");
         assert_eq!(half_up(0.0, 3), "0.000");
+        // 99.97802734375 % / 100: the double is just below ...4375, its shortest form is not.
+        assert_eq!(half_up(99.97802734375 / 100.0, 12), "0.999780273438");
+        assert_eq!(half_up(12099583.0 / 1000.0, 3), "12099.583");
+        assert_eq!(half_up(1e-7, 3), "0.000");
     }
 
     #[test]

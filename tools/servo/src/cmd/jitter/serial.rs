@@ -78,7 +78,11 @@ pub fn run(path: &Path, args: &JitterArgs, cfg: &SystemConfig) -> anyhow::Result
         );
         println!(
             "{:>16} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10.1}",
-            "period",
+            if r.requests == 0 {
+                "control period"
+            } else {
+                "period"
+            },
             p.min as f64 / 1e3,
             p.mean / 1e3,
             p.p50 as f64 / 1e3,
