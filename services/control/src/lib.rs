@@ -1,1 +1,25 @@
-//! Placeholder while the crate is written.
+//! The control laws of the visual-servoing loop, the models they are designed and checked on,
+//! and the six-coordinate core the real-time loop calls (Vargas et al. 1999, sections 2 and 4).
+//!
+//! - [`discrete`]: the general discrete controller of equation (5), allocation-free.
+//! - [`design`]: the single-rate design model's plant, pole placement (`A P + B Q = D`), the Smith
+//!   predictor of equation (8), proportional control, closed-loop poles.
+//! - [`tracker`]: our object-motion estimator (constant-velocity Kalman filters on the world pose).
+//! - [`core`]: [`ControlCore`], section 4.1's six coordinates, one controller each, increments
+//!   spread over the 28 ms ticks; our tracking controller on the same interface.
+//! - [`sim`]: the design model, the multi-rate six-coordinate simulation, scenarios and metrics.
+//!
+//! The real-time process (`safety`, `rt_loop`, `main.rs`) is built on [`ControlCore`].
+
+pub mod core;
+pub mod design;
+pub mod discrete;
+pub mod error;
+pub mod poly;
+pub mod rt_loop;
+pub mod safety;
+pub mod sim;
+pub mod tracker;
+
+pub use core::{ControlCore, CoreStatus, Correction, Law};
+pub use error::ControlError;

@@ -47,8 +47,8 @@ pub struct ControlSection {
     pub tracking: TrackingSection,
 }
 
-/// Parameters of the tracking controller: a constant-velocity Kalman filter per world coordinate
-/// of the object's pose, its velocity fed forward, the pose predicted across the loop's delay,
+/// Parameters of the tracking controller: a Kalman filter (position, velocity, acceleration) per
+/// world coordinate of the object's pose, its motion fed forward, the pose predicted across the loop's delay,
 /// and a proportional feedback on what is left.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -57,19 +57,29 @@ pub struct TrackingSection {
     pub meas_sigma_m: f64,
     /// Standard deviation of a pose sample's rotation, degrees.
     pub meas_sigma_deg: f64,
-    /// The object's acceleration as white noise (process noise Q), m/s^2.
-    pub accel_sigma_m_s2: f64,
-    /// The object's angular acceleration as white noise, deg/s^2.
-    pub accel_sigma_deg_s2: f64,
+    /// The object's jerk as white noise (process noise Q; square root of its spectral density),
+    /// m/s^3 per sqrt(Hz): how fast the object may change its acceleration.
+    pub jerk_sigma_m_s3: f64,
+    /// The same for rotation, deg/s^3 per sqrt(Hz).
+    pub jerk_sigma_deg_s3: f64,
     /// An innovation larger than this many standard deviations is a jump: the filter takes the
     /// measured position and keeps its velocity.
     pub jump_sigmas: f64,
+    /// Velocity and acceleration estimates within about this many standard deviations of zero
+    /// are shrunk towards zero before they are extrapolated (0: never).
+    pub shrink_sigmas: f64,
+    /// Residual errors well below this are corrected gently (the gain scaled by
+    /// e^2 / (e^2 + zone^2)): pose noise is not followed tick by tick. Millimetres, translation.
+    pub soft_zone_mm: f64,
+    /// The same for rotation, degrees.
+    pub soft_zone_deg: f64,
     /// Fraction of the remaining error corrected per 28 ms tick (0 < a <= 1).
     pub feedback_per_tick: f64,
     /// Corrections sent but not yet visible in the robot's reported pose, ticks.
     pub pending_ticks: u32,
-    /// Lag of the arm behind a landed increment (tau1 + tau2 of G_arm), seconds.
-    pub arm_lag_s: f64,
+    /// How long after a tick the corrections sent so far are complete at the arm, seconds: one
+    /// tick (the ALTER of a tick lands at the next one; the arm's 8 ms lag ends within it).
+    pub lead_s: f64,
 }
 
 impl Default for TrackingSection {
@@ -77,12 +87,15 @@ impl Default for TrackingSection {
         Self {
             meas_sigma_m: 0.0003,
             meas_sigma_deg: 0.05,
-            accel_sigma_m_s2: 0.5,
-            accel_sigma_deg_s2: 20.0,
+            jerk_sigma_m_s3: 0.5,
+            jerk_sigma_deg_s3: 0.03,
             jump_sigmas: 8.0,
-            feedback_per_tick: 0.3,
+            shrink_sigmas: 1.0,
+            soft_zone_mm: 0.5,
+            soft_zone_deg: 0.05,
+            feedback_per_tick: 0.6,
             pending_ticks: 1,
-            arm_lag_s: 0.008,
+            lead_s: 0.028,
         }
     }
 }
@@ -91,12 +104,15 @@ impl Validate for TrackingSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
         positive_f64(issues, &format!("{key}.meas_sigma_m"), self.meas_sigma_m, "metres");
         positive_f64(issues, &format!("{key}.meas_sigma_deg"), self.meas_sigma_deg, "degrees");
-        positive_f64(issues, &format!("{key}.accel_sigma_m_s2"), self.accel_sigma_m_s2, "m/s^2");
-        positive_f64(issues, &format!("{key}.accel_sigma_deg_s2"), self.accel_sigma_deg_s2, "deg/s^2");
+        positive_f64(issues, &format!("{key}.jerk_sigma_m_s3"), self.jerk_sigma_m_s3, "m/s^3");
+        positive_f64(issues, &format!("{key}.jerk_sigma_deg_s3"), self.jerk_sigma_deg_s3, "deg/s^3");
+        range_f64(issues, &format!("{key}.soft_zone_mm"), self.soft_zone_mm, 0.0, 100.0, "mm");
+        range_f64(issues, &format!("{key}.soft_zone_deg"), self.soft_zone_deg, 0.0, 10.0, "degrees");
+        range_f64(issues, &format!("{key}.shrink_sigmas"), self.shrink_sigmas, 0.0, 100.0, "");
         range_f64(issues, &format!("{key}.jump_sigmas"), self.jump_sigmas, 1.0, 1e6, "");
         range_f64(issues, &format!("{key}.feedback_per_tick"), self.feedback_per_tick, 1e-6, 1.0, "");
         range_i64(issues, &format!("{key}.pending_ticks"), self.pending_ticks as i64, 0, 8);
-        range_f64(issues, &format!("{key}.arm_lag_s"), self.arm_lag_s, 0.0, 1.0, "seconds");
+        range_f64(issues, &format!("{key}.lead_s"), self.lead_s, 0.0, 1.0, "seconds");
     }
 }
 

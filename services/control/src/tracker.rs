@@ -1,0 +1,333 @@
+//! Estimating the object's motion in the world frame for our tracking controller: one
+//! Kalman filter (position, velocity, acceleration) per world coordinate of `W_H_O = W_H_G G_H_C C_H_O`
+//! (translation, and rotation as an error-state rotation vector about the current estimate),
+//! with a jump detector: an innovation beyond `jump_sigmas` standard deviations resets the
+//! position to the measurement and makes velocity and acceleration uncertain again, so a step
+//! does not wind the velocity up and the start of a motion is learned from the next samples.
+//!
+//! Runs in the control loop: never allocates, blocks or panics (a non-finite sample is ignored).
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use servo_geometry::{Transform, from_vector, to_vector};
+
+/// A one-dimensional Kalman filter on position, velocity and acceleration, driven by white jerk
+/// of spectral density `q` (the constant-acceleration model: a constant velocity is followed with
+/// no lag, an accelerating object with little).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KinematicFilter {
+    /// Position, velocity, acceleration.
+    pub x: Vector3<f64>,
+    /// Covariance.
+    pub p: Matrix3<f64>,
+    /// Measurement variance.
+    r: f64,
+    /// Jerk spectral density.
+    q: f64,
+    jump_sigmas: f64,
+    /// Velocity and acceleration variances at the start and after a jump.
+    v0_var: f64,
+    a0_var: f64,
+    /// Adaptive factor on `q` in [1/ADAPT_RANGE, 1]: shrinks while the innovations are smaller
+    /// than predicted (the object is quiet, estimates average more samples), grows back when they
+    /// are larger (the object manoeuvres).
+    q_scale: f64,
+    /// Running mean of the normalised innovation squared.
+    nis: f64,
+}
+
+/// How far the adaptive process noise may go below the configured one.
+pub const ADAPT_RANGE: f64 = 100.0;
+
+impl KinematicFilter {
+    /// A filter with measurement standard deviation `meas_sigma`, jerk `jerk_sigma` (square root
+    /// of the spectral density), the velocity and acceleration standard deviations to assume at
+    /// the start and after a jump, and the jump threshold in standard deviations.
+    pub fn new(
+        meas_sigma: f64,
+        jerk_sigma: f64,
+        v0_sigma: f64,
+        a0_sigma: f64,
+        jump_sigmas: f64,
+    ) -> Self {
+        let r = meas_sigma * meas_sigma;
+        let mut f = Self {
+            x: Vector3::zeros(),
+            p: Matrix3::zeros(),
+            r,
+            q: jerk_sigma * jerk_sigma,
+            jump_sigmas,
+            v0_var: v0_sigma * v0_sigma,
+            a0_var: a0_sigma * a0_sigma,
+            q_scale: 1.0,
+            nis: 1.0,
+        };
+        f.init(0.0);
+        f
+    }
+
+    /// Starts at a measured position, at rest.
+    pub fn init(&mut self, z: f64) {
+        self.q_scale = 1.0;
+        self.nis = 1.0;
+        self.x = Vector3::new(z, 0.0, 0.0);
+        self.p = Matrix3::from_diagonal(&Vector3::new(self.r, self.v0_var, self.a0_var));
+    }
+
+    /// Propagates the estimate by `dt` seconds.
+    pub fn predict(&mut self, dt: f64) {
+        let f = Matrix3::new(1.0, dt, 0.5 * dt * dt, 0.0, 1.0, dt, 0.0, 0.0, 1.0);
+        let (d2, d3, d4, d5) = (dt * dt, dt * dt * dt, dt.powi(4), dt.powi(5));
+        let q = Matrix3::new(
+            d5 / 20.0,
+            d4 / 8.0,
+            d3 / 6.0,
+            d4 / 8.0,
+            d3 / 3.0,
+            d2 / 2.0,
+            d3 / 6.0,
+            d2 / 2.0,
+            dt,
+        ) * (self.q * self.q_scale);
+        self.x = f * self.x;
+        self.p = f * self.p * f.transpose() + q;
+    }
+
+    /// Takes a position measurement; returns true if it was treated as a jump (the position is
+    /// taken as measured, velocity and acceleration kept but made uncertain again).
+    pub fn update(&mut self, z: f64) -> bool {
+        let nu = z - self.x[0];
+        let s = self.p[(0, 0)] + self.r;
+        if nu * nu > self.jump_sigmas * self.jump_sigmas * s {
+            self.x[0] = z;
+            self.p = Matrix3::from_diagonal(&Vector3::new(
+                self.r,
+                self.p[(1, 1)].max(self.v0_var),
+                self.p[(2, 2)].max(self.a0_var),
+            ));
+            self.q_scale = 1.0;
+            self.nis = 1.0;
+            return true;
+        }
+        self.nis = 0.8 * self.nis + 0.2 * (nu * nu / s);
+        if self.nis > 2.0 {
+            self.q_scale = (self.q_scale * 2.0).min(1.0);
+        } else if self.nis < 1.0 {
+            self.q_scale = (self.q_scale / 1.2).max(1.0 / ADAPT_RANGE);
+        }
+        let k = self.p.column(0) / s;
+        self.x += k * nu;
+        // Joseph form keeps P symmetric and positive.
+        let ikh = Matrix3::identity() - k * Vector3::new(1.0, 0.0, 0.0).transpose();
+        self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * self.r;
+        false
+    }
+}
+
+/// The object's world pose and its velocity, estimated from pose samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectTracker {
+    pos: [KinematicFilter; 3],
+    /// Error-state filters: position part is the rotation vector about `rot`, kept at zero
+    /// between updates; velocity part the world-frame angular velocity.
+    rot_axes: [KinematicFilter; 3],
+    rot: UnitQuaternion<f64>,
+    /// Time of the estimate, seconds.
+    t: f64,
+    initialised: bool,
+    /// After a gap longer than this (seconds) the filter restarts from the next sample.
+    restart_gap_s: f64,
+    /// Velocity and acceleration enter the prediction shrunk by `x^2 / (x^2 + (k sigma)^2)`:
+    /// an estimate within noise of zero is not extrapolated (the object at rest stays still).
+    shrink_sigmas: f64,
+    jumps: u64,
+}
+
+impl ObjectTracker {
+    /// `meas_sigma_*` of one pose sample, `jerk_sigma_*` of the object's motion (square roots of
+    /// the spectral densities, per second cubed).
+    pub fn new(
+        meas_sigma_m: f64,
+        meas_sigma_rad: f64,
+        jerk_sigma_m: f64,
+        jerk_sigma_rad: f64,
+        jump_sigmas: f64,
+    ) -> Self {
+        let t = KinematicFilter::new(meas_sigma_m, jerk_sigma_m, 0.1, 0.5, jump_sigmas);
+        let r = KinematicFilter::new(meas_sigma_rad, jerk_sigma_rad, 0.1, 0.5, jump_sigmas);
+        Self {
+            pos: [t; 3],
+            rot_axes: [r; 3],
+            rot: UnitQuaternion::identity(),
+            t: 0.0,
+            initialised: false,
+            restart_gap_s: 1.0,
+            shrink_sigmas: 0.0,
+            jumps: 0,
+        }
+    }
+
+    /// True once a sample has been taken.
+    pub fn is_initialised(&self) -> bool {
+        self.initialised
+    }
+
+    /// How many samples were treated as jumps (per coordinate) since the start.
+    pub fn jumps(&self) -> u64 {
+        self.jumps
+    }
+
+    /// Forgets everything.
+    pub fn reset(&mut self) {
+        self.initialised = false;
+        self.jumps = 0;
+    }
+
+    /// Takes a sample of `W_H_O` captured at `t` seconds. Samples older than the estimate or
+    /// non-finite are ignored.
+    pub fn update(&mut self, w_h_o: &Transform, t: f64) {
+        let p = w_h_o.translation.vector;
+        let q = w_h_o.rotation;
+        if !(t.is_finite()
+            && p.iter().all(|v| v.is_finite())
+            && q.coords.iter().all(|v| v.is_finite()))
+        {
+            return;
+        }
+        if !self.initialised || t - self.t > self.restart_gap_s {
+            for i in 0..3 {
+                self.pos[i].init(p[i]);
+                self.rot_axes[i].init(0.0);
+            }
+            self.rot = q;
+            self.t = t;
+            self.initialised = true;
+            return;
+        }
+        let dt = t - self.t;
+        if dt < 0.0 {
+            return;
+        }
+        self.advance(dt);
+        self.t = t;
+        for i in 0..3 {
+            if self.pos[i].update(p[i]) {
+                self.jumps += 1;
+            }
+        }
+        let nu = to_vector(&(q * self.rot.inverse()));
+        let mut dx = Vector3::zeros();
+        for i in 0..3 {
+            if self.rot_axes[i].update(nu[i]) {
+                self.jumps += 1;
+            }
+            dx[i] = self.rot_axes[i].x[0];
+            self.rot_axes[i].x[0] = 0.0;
+        }
+        self.rot = from_vector(&dx) * self.rot;
+    }
+
+    fn advance(&mut self, dt: f64) {
+        let mut dx = Vector3::zeros();
+        for i in 0..3 {
+            self.pos[i].predict(dt);
+            self.rot_axes[i].x[0] = 0.0;
+            self.rot_axes[i].predict(dt);
+            // The predicted rotation-vector offset is folded into the reference orientation.
+            dx[i] = self.rot_axes[i].x[0];
+            self.rot_axes[i].x[0] = 0.0;
+        }
+        self.rot = from_vector(&dx) * self.rot;
+    }
+
+    /// The velocity (m/s) and angular velocity (rad/s, world axes) estimates, shrunk.
+    pub fn velocity(&self) -> (Vector3<f64>, Vector3<f64>) {
+        self.derivative(1)
+    }
+
+    /// The acceleration estimates (m/s^2, rad/s^2), shrunk.
+    pub fn acceleration(&self) -> (Vector3<f64>, Vector3<f64>) {
+        self.derivative(2)
+    }
+
+    fn derivative(&self, k: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let (p, r) = (&self.pos, &self.rot_axes);
+        let c = self.shrink_sigmas * self.shrink_sigmas;
+        let f = |f: &KinematicFilter| {
+            let x = f.x[k];
+            let v = c * f.p[(k, k)];
+            if v > 0.0 { x * x * x / (x * x + v) } else { x }
+        };
+        (
+            Vector3::new(f(&p[0]), f(&p[1]), f(&p[2])),
+            Vector3::new(f(&r[0]), f(&r[1]), f(&r[2])),
+        )
+    }
+
+    /// Sets the shrinkage of velocity and acceleration in the prediction (0: none).
+    pub fn with_shrink_sigmas(mut self, k: f64) -> Self {
+        self.shrink_sigmas = k.max(0.0);
+        self
+    }
+
+    /// The predicted pose at time `t` (constant acceleration from the last estimate).
+    pub fn predict(&self, t: f64) -> Transform {
+        let dt = t - self.t;
+        let (v, w) = self.velocity();
+        let (a, al) = self.acceleration();
+        let h = 0.5 * dt * dt;
+        let p0 = Vector3::new(self.pos[0].x[0], self.pos[1].x[0], self.pos[2].x[0]);
+        let p = p0 + v * dt + a * h;
+        Transform::from_parts(p.into(), from_vector(&(w * dt + al * h)) * self.rot)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use servo_geometry::transform;
+
+    #[test]
+    fn constant_velocity_is_learned_exactly() {
+        let mut f = KinematicFilter::new(1e-3, 0.1, 0.5, 2.0, 8.0);
+        for k in 1..200 {
+            f.predict(0.1);
+            f.update(0.05 * k as f64 * 0.1);
+        }
+        assert!((f.x[1] - 0.05).abs() < 1e-4, "{:?}", f.x);
+        assert!(f.x[2].abs() < 1e-3, "{:?}", f.x);
+    }
+
+    #[test]
+    fn a_step_is_a_jump_not_a_velocity() {
+        let mut f = KinematicFilter::new(1e-3, 0.1, 0.5, 2.0, 8.0);
+        for _ in 0..20 {
+            f.predict(0.1);
+            f.update(0.0);
+        }
+        f.predict(0.1);
+        assert!(f.update(0.05));
+        assert_eq!(f.x[0], 0.05);
+        assert!(f.x[1].abs() < 1e-6);
+    }
+
+    #[test]
+    fn rotating_object_is_predicted() {
+        let mut tr = ObjectTracker::new(1e-4, 1e-4, 0.5, 0.5, 8.0);
+        let w = Vector3::new(0.1, -0.2, 0.05);
+        let v = Vector3::new(0.03, 0.0, -0.01);
+        let pose = |t: f64| {
+            Transform::from_parts(
+                (v * t).into(),
+                from_vector(&(w * t)) * transform([0.0; 3], [0.3, 0.0, 0.0]).rotation,
+            )
+        };
+        for k in 0..60 {
+            let t = k as f64 * 0.05;
+            tr.update(&pose(t), t);
+        }
+        let want = pose(3.5);
+        let got = tr.predict(3.5);
+        let (dt, dr) = servo_geometry::distance(&want, &got);
+        assert!(dt < 1e-4 && dr < 1e-4, "{dt} {dr}");
+    }
+}
