@@ -33,6 +33,11 @@ enum Command {
     Link(cmd::link::LinkArgs),
     /// Find the dot target in one image and print its pose in the camera frame.
     Pose(cmd::pose::PoseArgs),
+    /// Design the paper's controllers on the single-rate model (pole placement, Smith).
+    #[command(subcommand)]
+    Design(cmd::design::DesignCmd),
+    /// Simulate a controller on a scenario: design model or multi-rate six-coordinate model.
+    Simulate(cmd::simulate::SimulateArgs),
 }
 
 fn main() -> ExitCode {
@@ -44,6 +49,8 @@ fn main() -> ExitCode {
         Command::RtCheck(a) => cmd::rt_check::run(a),
         Command::Link(a) => cmd::link::run(a),
         Command::Pose(a) => cmd::pose::run(a),
+        Command::Design(c) => cmd::design::run(c),
+        Command::Simulate(a) => cmd::simulate::run(a),
     };
     match result {
         Ok(code) => code,
