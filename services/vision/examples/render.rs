@@ -30,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let truth = pose(dist, tilt, az, roll, [0.0, 0.0]);
     let img = renderer(cam, &target, noise, blur, 1).render_to_vec(&truth);
     let m = opencv::core::Mat::new_rows_cols_with_data(480, 640, &img)?.try_clone()?;
-    opencv::imgcodecs::imwrite(&dir.join("image.png"), &m, &opencv::core::Vector::new())?;
+    opencv::imgcodecs::imwrite(dir.join("image.png"), &m, &opencv::core::Vector::new())?;
     cam.write_yaml(&dir.join("camera.yaml"))?;
     std::fs::write(
         dir.join("target.toml"),

@@ -18,10 +18,18 @@ pub fn find_circles_grid(
     rows: u32,
     cols: u32,
 ) -> opencv::Result<Option<Vec<[f64; 2]>>> {
-    let mat = image_mat(img)?;
+    find_circles_grid_mat(&image_mat(img)?, rows, cols)
+}
+
+/// [`find_circles_grid`] on an OpenCV image.
+pub fn find_circles_grid_mat(
+    mat: &Mat,
+    rows: u32,
+    cols: u32,
+) -> opencv::Result<Option<Vec<[f64; 2]>>> {
     let mut centres: Vector<Point2f> = Vector::new();
     let found =
-        calib3d::find_circles_grid_def(&mat, Size::new(cols as i32, rows as i32), &mut centres)?;
+        calib3d::find_circles_grid_def(mat, Size::new(cols as i32, rows as i32), &mut centres)?;
     Ok(found.then(|| centres.iter().map(|p| [p.x as f64, p.y as f64]).collect()))
 }
 

@@ -46,7 +46,7 @@ impl ExtractParams {
             polarity,
             tile: 32,
             tile_reach: 2,
-            min_contrast: 24,
+            min_contrast: 40,
             min_area: 10,
             max_area_fraction: 0.05,
             max_aspect: 3.5,
@@ -233,7 +233,12 @@ impl Extractor {
         if hi.saturating_sub(lo) < self.params.min_contrast {
             return None;
         }
-        let thr = ((lo as u16 + hi as u16 + 1) / 2) as u8;
+        let mid = (lo as u16 + hi as u16).div_ceil(2) as u8;
+        let mc = self.params.min_contrast;
+        let thr = match self.params.polarity {
+            Polarity::Dark => mid.min(hi.saturating_sub(mc)),
+            Polarity::Light => mid.saturating_sub(1).max(lo.saturating_add(mc)),
+        };
         self.segs.clear();
         self.segs.push(Seg {
             x0: x0 as u32,
@@ -303,10 +308,15 @@ impl Extractor {
                 let i = ty * tw + tx;
                 let (lo, hi) = (self.lo[i], self.hi[i]);
                 let off = hi.saturating_sub(lo) < self.params.min_contrast;
-                let mut thr = ((lo as u16 + hi as u16 + 1) / 2) as u8;
-                if !dark {
-                    thr = thr.saturating_sub(1);
-                }
+                // The midpoint, but never closer than `min_contrast` to the background level,
+                // so that noise in a tile with little else in it does not become foreground.
+                let mid = (lo as u16 + hi as u16).div_ceil(2) as u8;
+                let mc = self.params.min_contrast;
+                let thr = if dark {
+                    mid.min(hi.saturating_sub(mc))
+                } else {
+                    mid.saturating_sub(1).max(lo.saturating_add(mc))
+                };
                 self.segs.push(Seg {
                     x0: (tx * t) as u32,
                     x1: ((tx + 1) * t).min(w) as u32,
@@ -473,10 +483,8 @@ impl Extractor {
                 on_border,
                 contrast: 0.0,
             };
-            if !on_border {
-                if !refine(img, &mut b, p.polarity, p.min_contrast, region) {
-                    continue;
-                }
+            if !on_border && !refine(img, &mut b, p.polarity, p.min_contrast, region) {
+                continue;
             }
             self.blobs.push(b);
         }
@@ -546,39 +554,48 @@ fn refine(
     }
     n += 2 * (x1 - x0) as u64 + 2 * (y1 - y0 - 2) as u64;
     let bg = s as f64 / n as f64;
-    let sign = if polarity == Polarity::Dark {
-        1.0
-    } else {
-        -1.0
-    };
+    let dark = polarity == Polarity::Dark;
     // Peak: the strongest pixel of the blob's own box.
-    let mut peak = 0.0f64;
+    let (mut mn, mut mx) = (255u8, 0u8);
     for y in b.y0 as usize..b.y1 as usize {
-        for &v in &img.row(y)[b.x0 as usize..b.x1 as usize] {
-            peak = peak.max(sign * (bg - v as f64));
-        }
+        let r = &img.row(y)[b.x0 as usize..b.x1 as usize];
+        mn = mn.min(r.iter().copied().fold(255, u8::min));
+        mx = mx.max(r.iter().copied().fold(0, u8::max));
     }
+    let peak = if dark { bg - mn as f64 } else { mx as f64 - bg };
     if peak < min_contrast as f64 {
         return false;
     }
-    let k = 0.1 * peak;
-    let (mut sw, mut sx, mut sy) = (0.0, 0.0, 0.0);
+    // Weights in 1/16 grey level: max(0, |bg - v| - 0.1 peak), background side clipped.
+    let bgq = (bg * 16.0).round() as i32;
+    let kq = (0.1 * peak * 16.0).round() as i32;
+    let (mut sw, mut sx, mut sy) = (0u64, 0u64, 0u64);
     for y in y0..y1 {
         let row = &img.row(y)[x0..x1];
-        let mut rw = 0.0;
-        let mut rx = 0.0;
-        for (i, &v) in row.iter().enumerate() {
-            let wgt = (sign * (bg - v as f64) - k).max(0.0);
-            rw += wgt;
-            rx += wgt * i as f64;
+        let (mut rw, mut rx) = (0u32, 0u64);
+        if dark {
+            let base = bgq - kq;
+            for (i, &v) in row.iter().enumerate() {
+                let w = (base - 16 * v as i32).max(0) as u32;
+                rw += w;
+                rx += w as u64 * i as u64;
+            }
+        } else {
+            let base = bgq + kq;
+            for (i, &v) in row.iter().enumerate() {
+                let w = (16 * v as i32 - base).max(0) as u32;
+                rw += w;
+                rx += w as u64 * i as u64;
+            }
         }
-        sw += rw;
+        sw += rw as u64;
         sx += rx;
-        sy += rw * y as f64;
+        sy += rw as u64 * y as u64;
     }
-    if sw <= 0.0 {
+    if sw == 0 {
         return false;
     }
+    let (sw, sx, sy) = (sw as f64, sx as f64, sy as f64);
     b.x = x0 as f64 + sx / sw;
     b.y = sy / sw;
     b.contrast = peak as f32;

@@ -311,12 +311,12 @@ impl GridFinder {
                         let (qi2, qj2) = (i + s * dj, j + s * di);
                         if let (Some(c0), Some(c1)) =
                             (self.cell(qi2, qj2), self.cell(qi2 + di, qj2 + dj))
+                            && c0 >= 0
+                            && c1 >= 0
                         {
-                            if c0 >= 0 && c1 >= 0 {
-                                let (q0, q1) = (pos(c0), pos(c1));
-                                step = Some((q1.0 - q0.0, q1.1 - q0.1));
-                                break;
-                            }
+                            let (q0, q1) = (pos(c0), pos(c1));
+                            step = Some((q1.0 - q0.0, q1.1 - q0.1));
+                            break;
                         }
                     }
                 }

@@ -219,6 +219,17 @@ impl Tracker {
         Ok(e)
     }
 
+    /// Tracking-mode extraction alone (for benches and diagnosis): searches the windows around
+    /// the last dots and updates them. False when there is no track or a dot is lost.
+    pub fn extract_tracked(&mut self, frame: GrayImage<'_>) -> bool {
+        let img = if self.field_only {
+            frame.field(0)
+        } else {
+            frame
+        };
+        self.have_track && self.track(&img)
+    }
+
     /// Full-frame search: extraction and grid ordering into `pixels`.
     fn search(&mut self, img: &GrayImage<'_>) -> Result<(), Rejection> {
         let limit = self.extractor.params().max_candidates as u32;

@@ -174,7 +174,7 @@ fn clutter(img: &mut [u8], w: usize, h: usize, seed: u64) {
     for k in 0..14 {
         let x0 = 180 + k * 20;
         for t in 0..14 {
-            put(x0 + (t % 3) as i64, 440 + t, 40, img);
+            put(x0 + (t % 3), 440 + t, 40, img);
             put(x0 + t / 2, 440 + (t % 2) * 13, 40, img);
         }
     }

@@ -92,7 +92,7 @@ pub fn pose_from_homography(h: &Matrix3<f64>) -> Option<Isometry3<f64>> {
         h.column(2).into_owned(),
     );
     let l = (h1.norm() + h2.norm()) / 2.0;
-    if !(l > 1e-300) {
+    if l.is_nan() || l <= 1e-300 {
         return None;
     }
     let s = if h3.z < 0.0 { -1.0 / l } else { 1.0 / l };

@@ -94,7 +94,7 @@ pub fn make(kind: EstimatorKind, heuring_murray_iterations: u32) -> Box<dyn Pose
         EstimatorKind::HeuringMurray => Box::new(heuring_murray::HeuringMurray::new(
             heuring_murray_iterations,
         )),
-        EstimatorKind::Ippe => Box::new(ippe::Ippe::default()),
+        EstimatorKind::Ippe => Box::new(ippe::Ippe),
         EstimatorKind::Default => Box::new(refine::GaussNewton::default()),
     }
 }
