@@ -4,7 +4,8 @@
 //! - [`discrete`]: the general discrete controller of equation (5), allocation-free.
 //! - [`design`]: the single-rate design model's plant, pole placement (`A P + B Q = D`), the Smith
 //!   predictor of equation (8), proportional control, closed-loop poles.
-//! - [`tracker`]: our object-motion estimator (constant-velocity Kalman filters on the world pose).
+//! - [`tracker`]: our object-motion estimator (Kalman filters on position, velocity and
+//!   acceleration of the world pose, with jump detection and adaptive process noise).
 //! - [`core`]: [`ControlCore`], section 4.1's six coordinates, one controller each, increments
 //!   spread over the 28 ms ticks; our tracking controller on the same interface.
 //! - [`sim`]: the design model, the multi-rate six-coordinate simulation, scenarios and metrics.
