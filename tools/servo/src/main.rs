@@ -29,6 +29,9 @@ enum Command {
     Report(cmd::report::ReportArgs),
     /// Check this machine for a hard-real-time deployment: PASS / WARN / FAIL per item.
     RtCheck(cmd::rt_check::RtCheckArgs),
+    /// Calibrate the camera (intrinsics) and the hand-eye transform with OpenCV.
+    #[command(subcommand)]
+    Calib(cmd::calib::CalibCmd),
     /// Run the ALTER host driver alone against a VAL II or valii-sim (cable and link check, soak).
     Link(cmd::link::LinkArgs),
     /// Find the dot target in one image and print its pose in the camera frame.
@@ -47,6 +50,7 @@ fn main() -> ExitCode {
         Command::Jitter(a) => cmd::jitter::run(a),
         Command::Report(a) => cmd::report::run(a),
         Command::RtCheck(a) => cmd::rt_check::run(a),
+        Command::Calib(c) => cmd::calib::run(c),
         Command::Link(a) => cmd::link::run(a),
         Command::Pose(a) => cmd::pose::run(a),
         Command::Design(c) => cmd::design::run(c),
