@@ -102,17 +102,85 @@ impl Default for TrackingSection {
 
 impl Validate for TrackingSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        positive_f64(issues, &format!("{key}.meas_sigma_m"), self.meas_sigma_m, "metres");
-        positive_f64(issues, &format!("{key}.meas_sigma_deg"), self.meas_sigma_deg, "degrees");
-        positive_f64(issues, &format!("{key}.jerk_sigma_m_s3"), self.jerk_sigma_m_s3, "m/s^3");
-        positive_f64(issues, &format!("{key}.jerk_sigma_deg_s3"), self.jerk_sigma_deg_s3, "deg/s^3");
-        range_f64(issues, &format!("{key}.soft_zone_mm"), self.soft_zone_mm, 0.0, 100.0, "mm");
-        range_f64(issues, &format!("{key}.soft_zone_deg"), self.soft_zone_deg, 0.0, 10.0, "degrees");
-        range_f64(issues, &format!("{key}.shrink_sigmas"), self.shrink_sigmas, 0.0, 100.0, "");
-        range_f64(issues, &format!("{key}.jump_sigmas"), self.jump_sigmas, 1.0, 1e6, "");
-        range_f64(issues, &format!("{key}.feedback_per_tick"), self.feedback_per_tick, 1e-6, 1.0, "");
-        range_i64(issues, &format!("{key}.pending_ticks"), self.pending_ticks as i64, 0, 8);
-        range_f64(issues, &format!("{key}.lead_s"), self.lead_s, 0.0, 1.0, "seconds");
+        positive_f64(
+            issues,
+            &format!("{key}.meas_sigma_m"),
+            self.meas_sigma_m,
+            "metres",
+        );
+        positive_f64(
+            issues,
+            &format!("{key}.meas_sigma_deg"),
+            self.meas_sigma_deg,
+            "degrees",
+        );
+        positive_f64(
+            issues,
+            &format!("{key}.jerk_sigma_m_s3"),
+            self.jerk_sigma_m_s3,
+            "m/s^3",
+        );
+        positive_f64(
+            issues,
+            &format!("{key}.jerk_sigma_deg_s3"),
+            self.jerk_sigma_deg_s3,
+            "deg/s^3",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.soft_zone_mm"),
+            self.soft_zone_mm,
+            0.0,
+            100.0,
+            "mm",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.soft_zone_deg"),
+            self.soft_zone_deg,
+            0.0,
+            10.0,
+            "degrees",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.shrink_sigmas"),
+            self.shrink_sigmas,
+            0.0,
+            100.0,
+            "",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.jump_sigmas"),
+            self.jump_sigmas,
+            1.0,
+            1e6,
+            "",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.feedback_per_tick"),
+            self.feedback_per_tick,
+            1e-6,
+            1.0,
+            "",
+        );
+        range_i64(
+            issues,
+            &format!("{key}.pending_ticks"),
+            self.pending_ticks as i64,
+            0,
+            8,
+        );
+        range_f64(
+            issues,
+            &format!("{key}.lead_s"),
+            self.lead_s,
+            0.0,
+            1.0,
+            "seconds",
+        );
     }
 }
 
@@ -142,7 +210,11 @@ pub fn parse_complex(text: &str) -> Result<(f64, f64), String> {
     };
     let re: f64 = re.parse().map_err(|_| bad())?;
     let im: f64 = im.parse().map_err(|_| bad())?;
-    if re.is_finite() && im.is_finite() { Ok((re, im)) } else { Err(bad()) }
+    if re.is_finite() && im.is_finite() {
+        Ok((re, im))
+    } else {
+        Err(bad())
+    }
 }
 
 impl Default for ControlSection {
@@ -185,7 +257,28 @@ impl Validate for ControlSection {
         );
         self.desired.validate(&format!("{key}.desired"), issues);
         self.hand_eye.validate(&format!("{key}.hand_eye"), issues);
-        range_f64(issues, &format!("{key}.hold_ramp_s"), self.hold_ramp_s, 0.0, 10.0, "seconds");
+        range_f64(
+            issues,
+            &format!("{key}.hold_ramp_s"),
+            self.hold_ramp_s,
+            0.0,
+            10.0,
+            "seconds",
+        );
+        // The Smith predictor's model G0 = (a + b z^-1)/(1 - z^-1) is the loop at the vision
+        // period: a = N - 1 ticks land before the next image, b = 1 after it.
+        let n = self.vision_ticks as f64;
+        if self.controller == ControllerKind::Smith
+            && (self.smith_a != n - 1.0 || self.smith_b != 1.0)
+        {
+            issues.push(Issue::new(
+                format!("{key}.smith_a"),
+                format!(
+                    "the Smith predictor's model must match the vision period: expected smith_a = {} and smith_b = 1 for vision_ticks = {}, got {} and {}",
+                    n - 1.0, self.vision_ticks, self.smith_a, self.smith_b
+                ),
+            ));
+        }
         self.tracking.validate(&format!("{key}.tracking"), issues);
         for (i, p) in self.poles.iter().enumerate() {
             match parse_complex(p) {
@@ -208,7 +301,35 @@ impl Validate for ControlSection {
 
 #[cfg(test)]
 mod control_tests {
-    use super::parse_complex;
+    use super::{ControlSection, ControllerKind, parse_complex};
+    use crate::Validate;
+
+    #[test]
+    fn smith_model_must_match_the_vision_period() {
+        let mut c = ControlSection {
+            controller: ControllerKind::Smith,
+            vision_ticks: 8,
+            ..ControlSection::default()
+        };
+        let mut issues = Vec::new();
+        c.validate("control", &mut issues);
+        assert!(issues.is_empty(), "{issues:?}");
+        c.vision_ticks = 1;
+        c.validate("control", &mut issues);
+        assert_eq!(issues.len(), 1);
+        assert!(
+            format!("{:?}", issues[0]).contains("control.smith_a"),
+            "{issues:?}"
+        );
+        c.poles[1] = "1.2".into();
+        issues.clear();
+        c.smith_a = 0.0;
+        c.validate("control", &mut issues);
+        assert!(
+            format!("{issues:?}").contains("control.poles[1]"),
+            "{issues:?}"
+        );
+    }
 
     #[test]
     fn complex_numbers_parse() {
