@@ -73,3 +73,49 @@ fn bad_arguments_are_named() {
         "{err}"
     );
 }
+
+#[test]
+fn a_run_killed_midway_leaves_a_log_readable_to_its_last_interval() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let hlog = dir.path().join("killed.hlog");
+    let mut child = servo()
+        .args([
+            "jitter",
+            "--duration-s",
+            "60",
+            "--interval-us",
+            "1000",
+            "--quiet",
+            "--hlog",
+        ])
+        .arg(&hlog)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start servo jitter");
+    // Wait (generously) until two intervals are in the log, then kill it without warning.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+    let intervals = loop {
+        let n = servo_latency::read_log(&hlog)
+            .map(|l| l.intervals.len())
+            .unwrap_or(0);
+        if n >= 2 {
+            break n;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no two intervals after 30 s"
+        );
+        std::thread::yield_now();
+    };
+    child.kill().expect("SIGKILL");
+    child.wait().expect("reap");
+    let log = servo_latency::read_log(&hlog).expect("the log of a killed run reads");
+    assert!(log.intervals.len() >= intervals);
+    let total = log.total(None).expect("intervals");
+    assert!(
+        total.len() >= 1500,
+        "{} samples in at least 2 s of 1 ms wake-ups",
+        total.len()
+    );
+}
