@@ -15,8 +15,12 @@ use servo_link::{Correction, Event, HostDriver, monotonic_ns};
 #[derive(Debug, Args)]
 pub struct LinkArgs {
     /// Serial port or pseudo-terminal of the VAL II (valii-sim prints `pty <path>`).
-    #[arg(long)]
-    pub port: String,
+    #[arg(long, required_unless_present = "sim")]
+    pub port: Option<String>,
+    /// Start `valii-sim --pty` (next to this executable, or on PATH) and use its pty: the
+    /// one-command driver-vs-simulator soak. Its exit report is printed at the end.
+    #[arg(long, conflicts_with = "port")]
+    pub sim: bool,
     /// Line speed (default: the profile's).
     #[arg(long)]
     pub baud: Option<u32>,
@@ -46,8 +50,78 @@ pub struct LinkArgs {
     pub no_rt: bool,
 }
 
+/// A `valii-sim --pty` child process.
+struct SimChild {
+    child: std::process::Child,
+    path: String,
+}
+
+impl SimChild {
+    fn spawn(baud: u32, config: Option<&std::path::Path>, duration_s: Option<f64>) -> Result<Self> {
+        use std::io::BufRead;
+        let exe = std::env::current_exe()
+            .ok()
+            .and_then(|p| p.parent().map(|d| d.join("valii-sim")))
+            .filter(|p| p.exists())
+            .unwrap_or_else(|| "valii-sim".into());
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["--pty", "--baud", &baud.to_string()])
+            .stdout(std::process::Stdio::piped());
+        if let Some(c) = config {
+            cmd.arg("--config").arg(c);
+        }
+        if let Some(d) = duration_s {
+            cmd.args(["--duration-s", &(d + 10.0).to_string()]);
+        }
+        let mut child = cmd
+            .spawn()
+            .with_context(|| format!("starting {}", exe.display()))?;
+        let mut line = String::new();
+        let out = child.stdout.as_mut().context("valii-sim stdout")?;
+        std::io::BufReader::new(out).read_line(&mut line)?;
+        let path = line
+            .strip_prefix("pty ")
+            .map(|p| p.trim().to_string())
+            .with_context(|| format!("valii-sim printed {line:?}, expected `pty <path>`"))?;
+        Ok(Self { child, path })
+    }
+
+    /// Stops the simulator (SIGTERM) and prints its report.
+    fn finish(mut self) {
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let mut rest = String::new();
+        if let Some(out) = self.child.stdout.as_mut() {
+            let _ = std::io::Read::read_to_string(out, &mut rest);
+        }
+        let _ = self.child.wait();
+        for l in rest.lines() {
+            println!("valii-sim: {l}");
+        }
+    }
+}
+
 pub fn run(a: LinkArgs) -> Result<ExitCode> {
     let cfg = SystemConfig::load(a.config.as_deref())?;
+    let baud = a.baud.unwrap_or(cfg.link.profile.baud);
+    let sim = if a.sim {
+        Some(SimChild::spawn(baud, a.config.as_deref(), a.duration_s)?)
+    } else {
+        None
+    };
+    let port = match (&sim, &a.port) {
+        (Some(s), _) => s.path.clone(),
+        (None, Some(p)) => p.clone(),
+        (None, None) => anyhow::bail!("give --port PATH or --sim"),
+    };
+    let code = drive(&a, &cfg, &port);
+    if let Some(s) = sim {
+        s.finish();
+    }
+    code
+}
+
+fn drive(a: &LinkArgs, cfg: &SystemConfig, port: &str) -> Result<ExitCode> {
     let profile = cfg.link.profile.clone();
     let baud = a.baud.unwrap_or(profile.baud);
     let v: [f64; 6] = a
@@ -59,8 +133,8 @@ pub fn run(a: LinkArgs) -> Result<ExitCode> {
         anyhow::bail!("--correction component {} is not a finite number", i + 1);
     }
     let correction = Correction::from_mm_deg(v);
-    let mut d = HostDriver::open_with_baud(&a.port, baud, &profile)
-        .with_context(|| format!("opening {}", a.port))?;
+    let mut d = HostDriver::open_with_baud(port, baud, &profile)
+        .with_context(|| format!("opening {port}"))?;
     if !a.no_rt {
         match servo_rt::setup::apply(&cfg.processes.control) {
             Ok(r) => eprintln!("servo link: real-time setup: {}", r.summary()),
@@ -84,7 +158,7 @@ pub fn run(a: LinkArgs) -> Result<ExitCode> {
     let mut next_send: Option<u64> = None;
     println!(
         "servo link: {} at {} baud, correction {:?} (mm, deg)",
-        a.port, baud, v
+        port, baud, v
     );
     loop {
         let now = monotonic_ns();
