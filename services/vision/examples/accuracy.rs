@@ -1,8 +1,9 @@
 //! Prints the accuracy table of docs/VISION.md: each estimator's pose error against ground
 //! truth on rendered 640 x 480 images (12 poses per row: azimuth of the tilt axis every 30
 //! degrees, in-plane rotation within +-20 degrees, small offsets), by noise, tilt and
-//! distance, as median and maximum. Also the linear Tsai solution, the default without the
-//! centroid-bias correction, and OpenCV's findCirclesGrid + solvePnP (IPPE) on the same images.
+//! distance: rotation error median / max, translation error max. Also the linear Tsai
+//! solution, the default without the centroid-bias correction, and OpenCV's findCirclesGrid +
+//! solvePnP (IPPE) on the same images.
 //!
 //!     cargo run --release -p servo-vision --example accuracy
 
@@ -53,11 +54,15 @@ fn main() {
             object.push([p[0], p[1]]);
         }
     }
-    println!(
-        "| method | noise (grey) | tilt (deg) | distance (m) | rotation median / max (deg) | translation median / max (mm) | rejected |"
-    );
-    println!("|---|---|---|---|---|---|---|");
-    let mut rows: Vec<(String, String)> = Vec::new();
+    // One row per condition, one column per method: rotation median / max (degrees), then
+    // the largest translation error (mm); "(n rej)" counts frames without a pose.
+    print!("| noise (grey) | tilt (deg) | distance (m) |");
+    for m in METHODS {
+        print!(" {m} |");
+    }
+    println!();
+    println!("|---|---|---|{}", "---|".repeat(METHODS.len()));
+    let mut rows: Vec<String> = Vec::new();
     for noise in [0.0, 2.0, 5.0] {
         for tilt in [0.0, 20.0, 35.0] {
             for dist in [0.45, 0.6, 0.9] {
@@ -74,6 +79,7 @@ fn main() {
                         (truth, r.render_to_vec(&truth))
                     })
                     .collect();
+                let mut line = format!("| {noise} | {tilt} | {dist} |");
                 for m in METHODS {
                     let mut t = tracker(m, cam, &target);
                     let (mut er, mut et, mut rej) = (Vec::new(), Vec::new(), 0);
@@ -102,18 +108,20 @@ fn main() {
                         }
                     };
                     let (rm, rx) = stat(&mut er);
-                    let (tm, tx) = stat(&mut et);
-                    rows.push((m.to_string(), format!("| {m} | {noise} | {tilt} | {dist} | {rm:.4} / {rx:.4} | {tm:.3} / {tx:.3} | {rej} |")));
+                    let (_, tx) = stat(&mut et);
+                    let rej = if rej > 0 {
+                        format!(" ({rej} rej)")
+                    } else {
+                        String::new()
+                    };
+                    line += &format!(" {rm:.4} / {rx:.4}° · {tx:.3} mm{rej} |");
                 }
+                rows.push(line);
             }
         }
     }
-    for m in METHODS {
-        for (k, line) in &rows {
-            if k == m {
-                println!("{line}");
-            }
-        }
+    for line in &rows {
+        println!("{line}");
     }
 }
 

@@ -20,9 +20,6 @@ use crate::{
     estimate::{self, EstimatorKind, Observations, PoseEstimator, bias},
 };
 
-/// Reprojection RMS above which a pose is not trusted, pixels.
-pub const DEFAULT_MAX_RMS_PX: f64 = 2.0;
-
 /// One frame's result.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PoseEstimate {
@@ -85,13 +82,16 @@ impl Tracker {
         Self {
             frame_camera: camera,
             camera,
-            extractor: Extractor::new(ExtractParams::new(target.polarity)),
+            extractor: Extractor::new(ExtractParams {
+                min_contrast: cfg.min_contrast,
+                ..ExtractParams::new(target.polarity)
+            }),
             grid: GridFinder::new(target.rows, target.cols),
             estimator: estimate::make(cfg.estimator, cfg.heuring_murray_iterations),
             target,
             cfg: cfg.clone(),
             field_only: false,
-            max_rms_px: DEFAULT_MAX_RMS_PX,
+            max_rms_px: cfg.max_reprojection_rms_px,
             object,
             pixels: vec![[0.0; 2]; n],
             areas: vec![0.0; n],
@@ -127,7 +127,7 @@ impl Tracker {
         self.estimator = estimator;
     }
 
-    /// Changes the reprojection RMS limit (pixels).
+    /// Changes the reprojection RMS limit (pixels; `vision.max_reprojection_rms_px`).
     pub fn set_max_rms_px(&mut self, limit: f64) {
         self.max_rms_px = limit;
     }
