@@ -2,6 +2,7 @@
 //! from pairs of gripper and target poses, both with OpenCV (calibrateCamera,
 //! calibrateHandEye), the dots found by our own extraction (servo-vision).
 
+mod collect;
 mod hand_eye;
 mod intrinsics;
 

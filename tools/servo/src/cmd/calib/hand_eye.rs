@@ -36,6 +36,22 @@ pub struct HandEyeArgs {
     /// One JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// First gather this many pairs from the running system (robot state and vision poses)
+    /// and write them to --robot-poses and --camera-poses.
+    #[arg(long, value_name = "N")]
+    pub collect: Option<usize>,
+    /// The system configuration (its service prefix) for --collect [default: the embedded one].
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// --collect: give up after this many seconds.
+    #[arg(long, default_value_t = 600.0)]
+    pub timeout_s: f64,
+    /// --collect: the arm must have moved this far since the last pair, mm ...
+    #[arg(long, default_value_t = 20.0)]
+    pub min_move_mm: f64,
+    /// ... or turned this far, degrees.
+    #[arg(long, default_value_t = 5.0)]
+    pub min_turn_deg: f64,
 }
 
 const METHODS: [(&str, calib3d::HandEyeCalibrationMethod); 5] = [
@@ -71,6 +87,20 @@ pub struct HandEye {
 }
 
 pub fn run(a: HandEyeArgs) -> anyhow::Result<ExitCode> {
+    if let Some(n) = a.collect {
+        let cfg = servo_config::SystemConfig::load(a.config.as_deref())
+            .context("loading the configuration")?;
+        let pairs = super::collect::collect(&super::collect::CollectOptions {
+            pairs: n,
+            prefix: cfg.system.service_prefix.clone(),
+            timeout: std::time::Duration::from_secs_f64(a.timeout_s.max(0.1)),
+            max_skew_ns: 20_000_000,
+            still_mm: 0.2,
+            min_move_mm: a.min_move_mm,
+            min_turn_deg: a.min_turn_deg,
+        })?;
+        super::collect::write_pairs(&pairs, &a.robot_poses, &a.camera_poses)?;
+    }
     let robot = read_poses(&a.robot_poses)?;
     let camera = read_poses(&a.camera_poses)?;
     if robot.len() != camera.len() {
