@@ -61,6 +61,32 @@ fn a_short_run_prints_consistent_json_and_writes_its_log() {
 }
 
 #[test]
+fn a_configured_load_runs_and_is_reported() {
+    let out = servo()
+        .args([
+            "jitter",
+            "--duration-s",
+            "0.3",
+            "--json",
+            "--quiet",
+            "--load",
+            "memory",
+            "--load-threads",
+            "2",
+        ])
+        .output()
+        .expect("run servo jitter --load");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(v["load"].as_str(), Some("memory x2"), "{v}");
+    assert!(v["samples"].as_u64().expect("samples") > 0);
+}
+
+#[test]
 fn bad_arguments_are_named() {
     let out = servo()
         .args(["jitter", "--interval-us", "0"])

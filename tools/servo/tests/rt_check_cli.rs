@@ -91,12 +91,18 @@ fn good_machine(root: &Path) {
         "sys/devices/system/clocksource/clocksource0/available_clocksource",
         "tsc hpet acpi_pm\n",
     );
+    // The configuration of a real arm: stop when a real-time step is refused.
+    let cfg =
+        servo_config::DEFAULT_TOML.replacen("on_refused = \"degrade\"", "on_refused = \"stop\"", 1);
+    assert!(cfg.contains("on_refused = \"stop\""));
+    put(root, "servo.toml", &cfg);
 }
 
 /// The same machine, wrong in every way the check knows.
 fn bad_machine(root: &Path) {
     good_machine(root);
     fs::remove_file(root.join("sys/kernel/realtime")).expect("rm");
+    put(root, "servo.toml", servo_config::DEFAULT_TOML);
     put(
         root,
         "proc/sys/kernel/version",
@@ -148,13 +154,20 @@ fn bad_machine(root: &Path) {
 
 fn rt_check(root: &Path, extra: &[&str]) -> (i32, serde_json::Value) {
     let out = Command::new(env!("CARGO_BIN_EXE_servo"))
-        .args(["rt-check", "--json", "--serial", "/dev/ttyUSB0", "--root"])
+        .args(["rt-check", "--json", "--serial", "/dev/ttyUSB0", "--config"])
+        .arg(root.join("servo.toml"))
+        .arg("--root")
         .arg(root)
         .args(extra)
         .output()
         .expect("run servo rt-check");
-    let v = serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("json: {e}: {}", String::from_utf8_lossy(&out.stdout)));
+    let v = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "json: {e}: {} / {}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
     (out.status.code().expect("exit code"), v)
 }
 
@@ -211,6 +224,7 @@ fn an_unfit_machine_fails_and_says_what_to_change() {
         ("serial irq", "WARN", "irq 30) is handled on [0, 1, 2, 3]"),
         ("shared memory", "FAIL", "/dev/shm 16 MiB < 35 MiB"),
         ("clocksource", "WARN", "hpet"),
+        ("on_refused", "WARN", "set \"stop\" for the arm"),
     ] {
         let (s, d) = status(&v, item);
         assert_eq!(s, want, "{item}: {d}");

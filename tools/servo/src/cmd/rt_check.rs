@@ -46,6 +46,8 @@ pub fn target(cfg: &SystemConfig, serial: Option<PathBuf>) -> Target {
         priority: cfg.processes.control.priority.unwrap_or(80),
         serial: port,
         shm_bytes,
+        stop_on_refused: cfg.processes.control.on_refused
+            == servo_config::processes::OnRefused::Stop,
     }
 }
 

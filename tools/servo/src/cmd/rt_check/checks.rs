@@ -56,6 +56,8 @@ pub struct Target {
     pub serial: Option<std::path::PathBuf>,
     /// Bytes of shared memory the frames need.
     pub shm_bytes: u64,
+    /// `processes.control.on_refused` is "stop".
+    pub stop_on_refused: bool,
 }
 
 /// Every item, in the order of the printout.
@@ -71,7 +73,29 @@ pub fn all(sys: &Sys, t: &Target) -> Vec<Finding> {
     v.extend(serial(sys, t));
     v.push(shm(sys, t));
     v.push(clocksource(sys));
+    v.push(on_refused(t));
     v
+}
+
+/// A real arm should not run with real-time steps refused.
+pub fn on_refused(t: &Target) -> Finding {
+    match (t.serial.is_some(), t.stop_on_refused) {
+        (_, true) => finding(
+            "on_refused",
+            Status::Pass,
+            "processes.control.on_refused = \"stop\": control exits when a real-time step is refused",
+        ),
+        (false, false) => finding(
+            "on_refused",
+            Status::Pass,
+            "\"degrade\" with the simulated link",
+        ),
+        (true, false) => finding(
+            "on_refused",
+            Status::Warn,
+            "processes.control.on_refused = \"degrade\" with a real serial port: a refused SCHED_FIFO or mlockall only gets a log line and the arm runs degraded; set \"stop\" for the arm",
+        ),
+    }
 }
 
 pub fn kernel(sys: &Sys) -> Finding {
