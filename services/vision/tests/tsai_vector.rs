@@ -101,6 +101,7 @@ fn linear_rac_to_1_mm_and_1e3_rad() {
     };
     let pose = tsai::solve(&obs).unwrap();
     let (dt, dr) = errors(&pose);
+    eprintln!("linear RAC: {dt:.4} mm, {dr:.2e} rad");
     assert!(dt < 1.0 && dr < 1e-3, "linear RAC off by {dt} mm, {dr} rad");
 }
 
@@ -116,6 +117,7 @@ fn refined_rac_to_0_01_mm_and_1e5_rad() {
     let start = tsai::solve(&obs).unwrap();
     let pose = refine::refine(&obs, &start, 50).unwrap();
     let (dt, dr) = errors(&pose);
+    eprintln!("refined RAC: {dt:.5} mm, {dr:.2e} rad");
     assert!(
         dt < 0.01 && dr < 1e-5,
         "refined RAC off by {dt} mm, {dr} rad"
