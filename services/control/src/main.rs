@@ -215,7 +215,10 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             let driver = match HostDriver::open(&port, &rt_cfg.link.profile) {
                 Ok(d) => d,
                 Err(e) => {
-                    let _ = report_tx.send((report, Err(format!("opening the ALTER link on {port}: {e}"))));
+                    let _ = report_tx.send((
+                        report,
+                        Err(format!("opening the ALTER link on {port}: {e}")),
+                    ));
                     return None;
                 }
             };
@@ -249,6 +252,20 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             (false, false, None)
         }
     };
+    let link_ok = report.1.is_ok();
+    if let Err(e) = &report.1 {
+        stop.store(true, Ordering::Relaxed);
+        ipc_stop.store(true, Ordering::Relaxed);
+        let _ = rt.join();
+        let _ = ipc.join();
+        bail!("{e}");
+    }
+    eprintln!(
+        "servo-control: link on {} at {} baud, controller {:?}",
+        args.port.as_deref().unwrap_or(&cfg.link.port),
+        cfg.link.profile.baud,
+        cfg.control.controller
+    );
 
     let started = Instant::now();
     let end = rt
@@ -258,6 +275,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     let _ = ipc.join();
     let summary = logger.finish()?;
     let code = match end {
+        None if !link_ok => bail!("the ALTER link could not be opened"),
         None => bail!("real-time setup refused and processes.control.on_refused = \"stop\""),
         Some(c) => c,
     };

@@ -95,6 +95,9 @@ pub struct RtMetrics {
 
 const HISTORY: usize = 512;
 
+/// The arm's lag behind its set point, `tau1 + tau2` of `G_arm(s)`, nanoseconds.
+const ARM_LAG_NS: u64 = 8_000_000;
+
 /// The loop's state.
 pub struct RtLoop<L: AlterLink> {
     link: L,
@@ -187,13 +190,15 @@ impl<L: AlterLink> RtLoop<L> {
         }
     }
 
-    /// The gripper's pose as the loop models it (start pose plus the corrections sent).
+    /// The gripper's set point as the loop models it (start pose plus the corrections sent).
     pub fn gripper_pose(&self) -> Transform {
         self.w_h_g
     }
 
+    /// Where the arm really was at `t_ns`: the history holds each set point with the time it
+    /// takes effect at the arm (the correction of a tick is applied at the next tick, and the
+    /// arm follows with its lag), so the newest entry at or before `t_ns` is the arm's pose.
     fn pose_at(&self, t_ns: u64) -> Transform {
-        // Newest entry at or before t_ns; the history is in time order.
         let mut best = self.history[(self.history_next + HISTORY - 1) % HISTORY];
         for k in 1..=HISTORY {
             let e = self.history[(self.history_next + HISTORY - k) % HISTORY];
@@ -251,7 +256,7 @@ impl<L: AlterLink> RtLoop<L> {
         }
         self.last_request_ns = received_ns;
         let now_s = received_ns.saturating_sub(self.epoch_ns) as f64 * 1e-9;
-        let mut flags = 0u32;
+        let mut flags = if late { telemetry_flags::LATE } else { 0u32 };
 
         // The desired pose of the run's program.
         let step = self
@@ -315,7 +320,8 @@ impl<L: AlterLink> RtLoop<L> {
         }
 
         // The law, the limits, the reply.
-        let raw = self.core.tick(now_s, &self.w_h_g);
+        let arm_now = self.pose_at(received_ns);
+        let raw = self.core.tick(now_s, &arm_now);
         let (out, limited) = self.limits.limit(&raw, &self.w_h_g);
         if limited.any() {
             flags |= telemetry_flags::CLIPPED;
@@ -338,7 +344,7 @@ impl<L: AlterLink> RtLoop<L> {
             .fetch_max((out.rotation.norm() * 1e6) as u64, Ordering::Relaxed);
 
         self.w_h_g = out.apply(&self.w_h_g);
-        self.history[self.history_next] = (reply_ns, self.w_h_g);
+        self.history[self.history_next] = (received_ns + self.tick_ns + ARM_LAG_NS, self.w_h_g);
         self.history_next = (self.history_next + 1) % HISTORY;
 
         let v = out.as_vector();

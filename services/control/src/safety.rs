@@ -1,7 +1,8 @@
 //! The safety layer between the control law and the arm: every correction passes through it on
 //! its way to the serial line.
 //!
-//! - per-tick limits on translation and rotation (the vector is scaled, its direction kept);
+//! - per-tick limits on translation and rotation (both scaled by one factor: the direction of
+//!   the six-vector is kept);
 //! - accumulated limits since ALTER began (per translation axis, and the total rotation angle);
 //! - a workspace box for the gripper position;
 //! - an outlier gate on pose samples: a pose that jumps further than the configured distance from
@@ -95,15 +96,17 @@ impl Limits {
             flags.non_finite = true;
             return (Correction::zero(), flags);
         }
-        // Per tick.
+        // Per tick: translation and rotation scaled by one factor, so that the step keeps the
+        // direction of the commanded screw motion (scaling them apart bends the camera's path
+        // and can swing the target out of view during a large step).
         let tn = t.norm();
-        if tn > self.max_step_m {
-            t *= self.max_step_m / tn;
-            flags.step_clipped = true;
-        }
         let rn = r.norm();
-        if rn > self.max_step_rad {
-            r *= self.max_step_rad / rn;
+        let scale = (self.max_step_m / tn.max(1e-300))
+            .min(self.max_step_rad / rn.max(1e-300))
+            .min(1.0);
+        if scale < 1.0 {
+            t *= scale;
+            r *= scale;
             flags.step_clipped = true;
         }
         // Accumulated translation, per axis; and the workspace box.
@@ -243,13 +246,35 @@ mod tests {
         let mut l = Limits::new(&section());
         let c = Correction {
             translation: Vector3::new(0.003, 0.004, 0.0),
-            rotation: Vector3::new(0.0, 0.0, 0.1),
+            rotation: Vector3::new(0.0, 0.0, 0.005),
         };
         let (out, f) = l.limit(&c, &transform([0.3, 0.0, 0.5], [0.0; 3]));
         assert!(f.step_clipped);
         assert!((out.translation.norm() - 0.002).abs() < 1e-12);
         assert!((out.translation.normalize() - c.translation.normalize()).norm() < 1e-12);
+        // Rotation scaled by the same factor as the translation (0.4), under its own limit.
+        assert!(
+            (out.rotation.norm() - 0.002).abs() < 1e-12,
+            "{}",
+            out.rotation.norm()
+        );
+    }
+
+    #[test]
+    fn the_tighter_limit_sets_the_common_factor() {
+        let mut l = Limits::new(&section());
+        let c = Correction {
+            translation: Vector3::new(0.001, 0.0, 0.0),
+            rotation: Vector3::new(0.0, 0.0, 2.0f64.to_radians()),
+        };
+        let (out, f) = l.limit(&c, &transform([0.3, 0.0, 0.5], [0.0; 3]));
+        assert!(f.step_clipped);
         assert!((out.rotation.norm() - 0.5f64.to_radians()).abs() < 1e-12);
+        assert!(
+            (out.translation.x - 0.00025).abs() < 1e-12,
+            "{}",
+            out.translation.x
+        );
     }
 
     #[test]

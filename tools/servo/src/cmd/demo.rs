@@ -453,6 +453,16 @@ fn report(
         out.join("report.json"),
         serde_json::to_string_pretty(&report)?,
     )?;
+    // The ground truth of every frame, for scoring with other tools.
+    let mut truth = String::from(
+        "t_s,cx_m,cy_m,cz_m,crx_rad,cry_rad,crz_rad,gx_m,gy_m,gz_m,grx_rad,gry_rad,grz_rad\n",
+    );
+    for r in &m.seen.truth_rows {
+        let cells: Vec<String> = r.iter().map(|v| format!("{v:.9}")).collect();
+        truth.push_str(&cells.join(","));
+        truth.push('\n');
+    }
+    std::fs::write(out.join("truth.csv"), truth)?;
 
     let marks: Vec<(f64, &str)> = scenario
         .step_times()

@@ -35,6 +35,8 @@ pub struct Observed {
     pub recent_reply_ns: Vec<u64>,
     pub recent_poses: u64,
     pub holding_ticks: u64,
+    /// Ground-truth rows: t, true C_H_O (t, r), the gripper pose rendered from (t, r).
+    pub truth_rows: Vec<[f64; 13]>,
 }
 
 pub struct Monitor {
@@ -124,6 +126,22 @@ impl Monitor {
         }
         while let Ok(Some(s)) = self.truth.receive() {
             let t = self.t(s.capture_ns);
+            let (c, g) = (s.c_h_o, s.w_h_g);
+            self.seen.truth_rows.push([
+                t,
+                c.translation[0],
+                c.translation[1],
+                c.translation[2],
+                c.rotation[0],
+                c.rotation[1],
+                c.rotation[2],
+                g.translation[0],
+                g.translation[1],
+                g.translation[2],
+                g.rotation[0],
+                g.rotation[1],
+                g.rotation[2],
+            ]);
             let (dt, dr) =
                 servo_geometry::distance(&self.scenario.desired_at(t), &from_wire(&s.c_h_o));
             self.seen.errors.push(ErrorSample {

@@ -130,15 +130,21 @@ impl Proc {
             .with_context(|| format!("starting {}", self.program.display()))?;
         let stdout = child.stdout.take().context("no stdout")?;
         let (tx, rx) = std::sync::mpsc::channel();
+        let mut rest = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&self.log)?;
         std::thread::spawn(move || {
+            use std::io::Write;
             let mut r = BufReader::new(stdout);
             let mut line = String::new();
             let _ = r.read_line(&mut line);
             let _ = tx.send(line);
-            // Keep draining so the child never blocks on a full pipe.
-            let mut sink = String::new();
-            while r.read_line(&mut sink).map(|n| n > 0).unwrap_or(false) {
-                sink.clear();
+            // The rest of its output goes to its log, so the child never blocks on a full pipe.
+            let mut next = String::new();
+            while r.read_line(&mut next).map(|n| n > 0).unwrap_or(false) {
+                let _ = rest.write_all(next.as_bytes());
+                next.clear();
             }
         });
         self.child = Some(child);
