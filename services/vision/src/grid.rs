@@ -102,13 +102,16 @@ impl GridFinder {
             });
         }
         self.neighbours(blobs);
-        // Seeds: nearest to the median position first.
+        // Seeds: blobs that look like the inside of a grid first (pairs of opposite
+        // neighbours of similar size), then nearest to the middle of all blobs.
         let (mx, my) = median_xy(blobs, &self.cand);
         self.seeds.clear();
-        for &c in &self.cand {
+        for (slot, &c) in self.cand.iter().enumerate() {
             let b = &blobs[c as usize];
-            self.seeds
-                .push(((b.x - mx).powi(2) + (b.y - my).powi(2), c));
+            let d2 = (b.x - mx).powi(2) + (b.y - my).powi(2);
+            let score = grid_likeness(blobs, b, &self.nbrs[slot]);
+            // Larger score first; among equals, nearer the middle first.
+            self.seeds.push((d2 - 1e12 * score as f64, c));
         }
         self.seeds.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
         let mut best = Grown::default();
@@ -149,7 +152,7 @@ impl GridFinder {
         }
         // Cut by the border when the partial grid reaches near an image edge or border blobs exist.
         let seed = self.grow_best_again(blobs, &best);
-        if seed && (border > 0 || self.near_edge(blobs, width, height)) {
+        if seed && self.near_edge(blobs, width, height) {
             return Err(Rejection::CutByBorder {
                 found: best.count,
                 expected,
@@ -176,7 +179,8 @@ impl GridFinder {
         false
     }
 
-    /// True when a dot of the current lattice is within 1.5 spacings of the image border.
+    /// True when a dot of the current lattice is within 1.5 spacings of the image border, or a
+    /// blob cut by the border lies within 3 spacings of one.
     fn near_edge(&self, blobs: &[Blob], width: usize, height: usize) -> bool {
         let mut step = f64::MAX;
         let mut near = [f64::MAX; 1];
@@ -200,7 +204,17 @@ impl GridFinder {
         if step == f64::MAX {
             step = 0.0;
         }
-        near[0] < 1.5 * step.max(1.0)
+        let reach = 1.5 * step.max(1.0);
+        if near[0] < reach {
+            return true;
+        }
+        // A blob cut by the image border next to the partial grid.
+        blobs.iter().filter(|b| b.on_border).any(|b| {
+            self.cells.iter().filter(|c| **c >= 0).any(|&c| {
+                let g = &blobs[c as usize];
+                (g.x - b.x).powi(2) + (g.y - b.y).powi(2) < 4.0 * reach * reach
+            })
+        })
     }
 
     fn neighbours(&mut self, blobs: &[Blob]) {
@@ -431,6 +445,36 @@ impl GridFinder {
         }
         Ok(&self.order)
     }
+}
+
+/// How many pairs of the blob's nearest neighbours lie opposite each other at similar distance
+/// with a similar size (0 to 4 for the inside of a grid, fewer at its edge or in clutter).
+fn grid_likeness(blobs: &[Blob], b: &Blob, nbrs: &[u32; K]) -> u32 {
+    let mut score = 0;
+    let near = &nbrs[..8];
+    for (i, &p) in near.iter().enumerate() {
+        if p == u32::MAX {
+            break;
+        }
+        let pa = &blobs[p as usize];
+        let (ax, ay) = (pa.x - b.x, pa.y - b.y);
+        let la = (ax * ax + ay * ay).sqrt();
+        for &q in &near[i + 1..] {
+            if q == u32::MAX {
+                break;
+            }
+            let qa = &blobs[q as usize];
+            let (cx, cy) = (qa.x - b.x, qa.y - b.y);
+            let similar = |o: &Blob| (0.5..2.0).contains(&(o.area as f64 / b.area.max(1) as f64));
+            if ((ax + cx).powi(2) + (ay + cy).powi(2)).sqrt() < 0.25 * la
+                && similar(pa)
+                && similar(qa)
+            {
+                score += 1;
+            }
+        }
+    }
+    score
 }
 
 fn median_xy(blobs: &[Blob], cand: &[u32]) -> (f64, f64) {

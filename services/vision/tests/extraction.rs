@@ -298,3 +298,44 @@ fn rejections_name_the_reason() {
         "{e}"
     );
 }
+
+#[test]
+fn a_small_target_among_many_dot_like_blobs() {
+    use rand::{Rng, SeedableRng, rngs::StdRng};
+    let target = TargetSpec::default();
+    let cam = camera(1280);
+    let mut r = renderer(cam, &target, 2.0, 1.0, 8);
+    let p = pose(1.6, 20.0, 30.0, 15.0, [-0.33, -0.25]);
+    let mut img = r.render_to_vec(&p);
+    let t = truth(&p, &cam, &target);
+    let (x0, x1) = t.iter().fold((f64::MAX, f64::MIN), |(a, b), (q, _)| {
+        (a.min(q[0]), b.max(q[0]))
+    });
+    let (y0, y1) = t.iter().fold((f64::MAX, f64::MIN), |(a, b), (q, _)| {
+        (a.min(q[1]), b.max(q[1]))
+    });
+    let mut rng = StdRng::seed_from_u64(3);
+    let mut placed = 0;
+    while placed < 150 {
+        let (cx, cy) = (
+            rng.random_range(30.0..1250.0),
+            rng.random_range(30.0..994.0),
+        );
+        let rad: f64 = rng.random_range(5.0..14.0);
+        // Keep clear of the target (an extra dot in line with the grid would rightly make it
+        // ambiguous).
+        if cx > x0 - 80.0 && cx < x1 + 80.0 && cy > y0 - 80.0 && cy < y1 + 80.0 {
+            continue;
+        }
+        for y in (cy - rad) as usize..=(cy + rad) as usize {
+            for x in (cx - rad) as usize..=(cx + rad) as usize {
+                if (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2) <= rad * rad {
+                    img[y * 1280 + x] = 40;
+                }
+            }
+        }
+        placed += 1;
+    }
+    let found = ordered(&img, &cam, &target).unwrap();
+    assert!(max_err(&found, &t, true) < 0.15);
+}
