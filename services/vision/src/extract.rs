@@ -19,7 +19,9 @@ use crate::GrayImage;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ExtractParams {
     pub polarity: Polarity,
-    /// Tile side of the local threshold, pixels.
+    /// Tile side of the local threshold, pixels; 0 picks one fifteenth of the image's smaller
+    /// side, rounded to 8 (32 at 640 x 480, 64 at 1280 x 1024), so a dot up to about a third
+    /// of the image height still has background within reach.
     pub tile: usize,
     /// The threshold of a tile looks this many tiles around it.
     pub tile_reach: usize,
@@ -44,7 +46,7 @@ impl ExtractParams {
     pub fn new(polarity: Polarity) -> Self {
         Self {
             polarity,
-            tile: 32,
+            tile: 0,
             tile_reach: 2,
             min_contrast: 40,
             min_area: 10,
@@ -192,7 +194,10 @@ impl Extractor {
     /// candidates than `max_candidates`.
     pub fn extract(&mut self, img: &GrayImage<'_>) -> Result<&[Blob], u32> {
         let (w, h) = (img.width(), img.height());
-        let t = self.params.tile.max(4);
+        let t = match self.params.tile {
+            0 => ((w.min(h) / 15 + 4) / 8 * 8).clamp(16, 128),
+            t => t.max(4),
+        };
         let (tw, th) = (w.div_ceil(t), h.div_ceil(t));
         self.tile_stats(img, t, tw, th);
         self.label_frame(img, t, tw, th);

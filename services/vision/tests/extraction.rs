@@ -149,7 +149,7 @@ fn a_target_small_in_a_large_image_and_one_filling_it() {
     let target = TargetSpec::default();
     let cam = camera(1280);
     let mut r = renderer(cam, &target, 2.0, 1.0, 5);
-    for (dist, off) in [(2.5, [0.3, -0.2]), (0.55, [0.0, 0.0])] {
+    for (dist, off) in [(2.5, [0.3, -0.2]), (0.55, [0.0, 0.0]), (0.36, [0.0, 0.0])] {
         let p = pose(dist, 20.0, 10.0, 10.0, off);
         let found = ordered(&r.render_to_vec(&p), &cam, &target)
             .unwrap_or_else(|e| panic!("{dist} m: {e}"));
