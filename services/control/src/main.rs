@@ -133,6 +133,16 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             .context("installing signal handlers")?;
     }
     let prefix = cfg.system.service_prefix.clone();
+    // No deep idle states while the loop runs (as cyclictest does); refused without root.
+    let _cpu_latency = match servo_rt::CpuLatencyGuard::hold(0) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            eprintln!(
+                "servo-control: notice: cannot hold /dev/cpu_dma_latency at 0 ({e}); idle states stay enabled"
+            );
+            None
+        }
+    };
     let tick_s = cfg.link.profile.tick_ms * 1e-3;
     let core = ControlCore::new(&cfg.control, tick_s).context("building the controller")?;
 
