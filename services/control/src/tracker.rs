@@ -33,7 +33,16 @@ pub struct KinematicFilter {
     q_scale: f64,
     /// Running mean of the normalised innovation squared.
     nis: f64,
+    /// Velocity and acceleration to extrapolate with: the estimate's, once confirmed (see
+    /// [`KinematicFilter::update`]).
+    pub ff: [f64; 2],
+    /// Sign of the last innovation beyond the noise band (0: within it).
+    last_sign: i8,
 }
+
+/// An innovation beyond this many measurement standard deviations must be followed by one of
+/// the same sign before the velocity and acceleration it produced are extrapolated.
+pub const CONFIRM_SIGMAS: f64 = 6.0;
 
 /// How far the adaptive process noise may go below the configured one.
 pub const ADAPT_RANGE: f64 = 100.0;
@@ -60,6 +69,8 @@ impl KinematicFilter {
             a0_var: a0_sigma * a0_sigma,
             q_scale: 1.0,
             nis: 1.0,
+            ff: [0.0; 2],
+            last_sign: 0,
         };
         f.init(0.0);
         f
@@ -69,6 +80,8 @@ impl KinematicFilter {
     pub fn init(&mut self, z: f64) {
         self.q_scale = 1.0;
         self.nis = 1.0;
+        self.ff = [0.0; 2];
+        self.last_sign = 0;
         self.x = Vector3::new(z, 0.0, 0.0);
         self.p = Matrix3::from_diagonal(&Vector3::new(self.r, self.v0_var, self.a0_var));
     }
@@ -106,12 +119,13 @@ impl KinematicFilter {
             ));
             self.q_scale = 1.0;
             self.nis = 1.0;
+            self.last_sign = 0;
             return true;
         }
         self.nis = 0.8 * self.nis + 0.2 * (nu * nu / s);
-        if self.nis > 2.0 {
+        if self.nis > 3.0 {
             self.q_scale = (self.q_scale * 2.0).min(1.0);
-        } else if self.nis < 1.0 {
+        } else if self.nis < 1.5 {
             self.q_scale = (self.q_scale / 1.2).max(1.0 / ADAPT_RANGE);
         }
         let k = self.p.column(0) / s;
@@ -119,6 +133,20 @@ impl KinematicFilter {
         // Joseph form keeps P symmetric and positive.
         let ikh = Matrix3::identity() - k * Vector3::new(1.0, 0.0, 0.0).transpose();
         self.p = ikh * self.p * ikh.transpose() + k * k.transpose() * self.r;
+        // A step and the start of a motion give the same first innovation; only the next
+        // sample tells them apart. An innovation beyond the noise band updates the estimate at
+        // once, but the velocity and acceleration it produced are extrapolated only when the
+        // next such innovation has the same sign (a motion); after a step the next one has the
+        // opposite sign (the estimate overshot) and they never are.
+        let sign = if nu.abs() > CONFIRM_SIGMAS * self.r.sqrt() {
+            nu.signum() as i8
+        } else {
+            0
+        };
+        if sign == 0 || sign == self.last_sign {
+            self.ff = [self.x[1], self.x[2]];
+        }
+        self.last_sign = sign;
         false
     }
 }
@@ -253,7 +281,7 @@ impl ObjectTracker {
         let (p, r) = (&self.pos, &self.rot_axes);
         let c = self.shrink_sigmas * self.shrink_sigmas;
         let f = |f: &KinematicFilter| {
-            let x = f.x[k];
+            let x = f.ff[k - 1];
             let v = c * f.p[(k, k)];
             if v > 0.0 { x * x * x / (x * x + v) } else { x }
         };

@@ -262,3 +262,40 @@ fn our_step_response_is_no_worse_than_pole_placement() {
         );
     }
 }
+
+#[test]
+fn small_steps_do_not_wind_the_estimate_up_at_the_papers_period() {
+    // Steps too small for the jump detector: the first innovation could be the start of a
+    // motion; its velocity is extrapolated only once the next sample confirms it.
+    use servo_control::{
+        ControlCore,
+        core::law_from_config,
+        sim::{
+            metrics::step_metrics,
+            multirate::{MultiRateModel, simulate, start_object},
+        },
+    };
+    use servo_geometry::Transform;
+    let model = MultiRateModel::paper(8).without_noise();
+    let cfg = servo_config::control::ControlSection {
+        controller: K::Tracking,
+        vision_ticks: 8,
+        ..Default::default()
+    };
+    for step in [0.002, 0.005, 0.01] {
+        let mut core = ControlCore::with_law(&cfg, 0.028, law_from_config(&cfg).unwrap()).unwrap();
+        let o0 = start_object(&model, &core.hand_eye(), core.desired());
+        let object = move |t: f64| {
+            let dx = if t >= 0.0 { step } else { 0.0 };
+            Transform::from_parts(
+                (o0.translation.vector + nalgebra::Vector3::new(dx, 0.0, 0.0)).into(),
+                o0.rotation,
+            )
+        };
+        let tr = simulate(&model, &mut core, &object, 6.0).unwrap();
+        let y: Vec<f64> = tr.error.iter().map(|e| 1.0 - e[0] / step).collect();
+        let m = step_metrics(&tr.t, &y, step * 1e3);
+        assert!(m.overshoot_pct < 1.0, "{} mm step: {m:?}", step * 1e3);
+        assert!(m.settling_time_s < 1.3, "{} mm step: {m:?}", step * 1e3);
+    }
+}
