@@ -1,4 +1,4 @@
-//! Vision speed (issue 3): full-frame extraction, tracking-mode extraction, each estimator, and
+//! Vision speed (issue 3): the renderer, full-frame extraction, tracking-mode extraction, each estimator, and
 //! the whole per-frame path, at 640 x 480 and 1280 x 1024, with OpenCV's findCirclesGrid +
 //! solvePnP (IPPE) on the same images as the baseline.
 //!
@@ -31,6 +31,13 @@ fn bench(c: &mut Criterion) {
         let g = GrayImage::packed(&img, w, h).expect("image");
         let res = format!("{w}x{h}");
         let mut group = c.benchmark_group(format!("vision/{res}"));
+
+        // The World-To-Screen renderer (the synthetic camera), into a reused buffer.
+        let mut rend = renderer(cam, &target, 2.0, 0.8, 2);
+        let mut frame = vec![0u8; w * h];
+        group.bench_function("render", |b| {
+            b.iter(|| black_box(rend.render(&truth, &mut frame, w, h, w).expect("render")))
+        });
 
         // Extraction alone: threshold, components, centres, grid order.
         let mut ex = Extractor::new(ExtractParams::new(target.polarity));
