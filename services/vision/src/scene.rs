@@ -8,35 +8,27 @@ use servo_models::{CameraModel, Renderer};
 
 /// A 640 x 480 camera (f = 800 px) with mild barrel distortion, or 1280 x 1024 (f = 1600 px).
 pub fn camera(width: u32) -> CameraModel {
+    let distortion = [-0.12, 0.08, 0.0005, -0.0003, 0.0];
     if width >= 1280 {
-        CameraModel::new(
-            1280,
-            1024,
-            [1600.0, 1600.0, 639.5, 511.5],
-            [-0.12, 0.08, 0.0005, -0.0003, 0.0],
-        )
-        .unwrap_or_else(|_| unreachable_camera())
+        CameraModel {
+            width: 1280,
+            height: 1024,
+            fx: 1600.0,
+            fy: 1600.0,
+            cx: 639.5,
+            cy: 511.5,
+            distortion,
+        }
     } else {
-        CameraModel::new(
-            640,
-            480,
-            [800.0, 800.0, 319.5, 239.5],
-            [-0.12, 0.08, 0.0005, -0.0003, 0.0],
-        )
-        .unwrap_or_else(|_| unreachable_camera())
-    }
-}
-
-fn unreachable_camera() -> CameraModel {
-    // The constants above are valid; this keeps the function total without a panic.
-    CameraModel {
-        width: 640,
-        height: 480,
-        fx: 800.0,
-        fy: 800.0,
-        cx: 319.5,
-        cy: 239.5,
-        distortion: [0.0; 5],
+        CameraModel {
+            width: 640,
+            height: 480,
+            fx: 800.0,
+            fy: 800.0,
+            cx: 319.5,
+            cy: 239.5,
+            distortion,
+        }
     }
 }
 
