@@ -4,7 +4,7 @@
 //! Constructing a view checks the geometry once; pixel access afterwards cannot go out of
 //! bounds. Nothing here allocates.
 
-use opencv::core::{CV_8UC1, Mat, MatTraitConst};
+use opencv::core::{CV_8UC1, MatTraitConst};
 use opencv::prelude::MatTraitConstManual;
 
 use crate::ImageError;
@@ -60,8 +60,10 @@ impl<'a> GrayImage<'a> {
         Self::new(data, width, height, width)
     }
 
-    /// A view of an 8-bit single-channel OpenCV `Mat`, without copying.
-    pub fn from_mat(mat: &'a Mat) -> Result<Self, ImageError> {
+    /// A view of an 8-bit single-channel OpenCV `Mat` (or a region of one), without copying.
+    pub fn from_mat<M: MatTraitConst + MatTraitConstManual>(
+        mat: &'a M,
+    ) -> Result<Self, ImageError> {
         if mat.typ() != CV_8UC1 {
             return Err(ImageError::MatType { typ: mat.typ() });
         }
@@ -127,6 +129,7 @@ impl<'a> GrayImage<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use opencv::core::Mat;
 
     #[test]
     fn geometry_is_checked() {
@@ -156,6 +159,20 @@ mod tests {
         assert_eq!((f0.height(), f0.row(1)), (3, &[8u8, 9, 10, 11][..]));
         let f1 = img.field(1);
         assert_eq!((f1.height(), f1.row(1)), (2, &[12u8, 13, 14, 15][..]));
+    }
+
+    #[test]
+    fn mat_roi_view_keeps_the_parent_stride() {
+        let data: Vec<u8> = (0..100).collect();
+        let m = Mat::new_rows_cols_with_data(10, 10, &data)
+            .unwrap()
+            .try_clone()
+            .unwrap();
+        let roi = Mat::roi(&m, opencv::core::Rect::new(2, 3, 4, 5)).unwrap();
+        let img = GrayImage::from_mat(&roi).unwrap();
+        assert_eq!((img.width(), img.height(), img.stride()), (4, 5, 10));
+        assert_eq!(img.row(0), &[32, 33, 34, 35]);
+        assert_eq!(img.at(3, 4), 75);
     }
 
     #[test]

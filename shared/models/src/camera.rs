@@ -119,6 +119,19 @@ impl CameraModel {
         }
     }
 
+    /// The true camera of a synthetic source whose intrinsics differ from the told ones by a
+    /// relative focal-length error and a principal-point offset (`camera.synthetic.focal_error`,
+    /// `principal_point_error_px`).
+    pub fn with_errors(&self, focal_error: f64, principal_point_error_px: [f64; 2]) -> Self {
+        Self {
+            fx: self.fx * (1.0 + focal_error),
+            fy: self.fy * (1.0 + focal_error),
+            cx: self.cx + principal_point_error_px[0],
+            cy: self.cy + principal_point_error_px[1],
+            ..*self
+        }
+    }
+
     /// The 3 x 3 camera matrix, row major.
     pub fn camera_matrix(&self) -> [[f64; 3]; 3] {
         [
@@ -278,6 +291,13 @@ mod tests {
         assert!((2.0 * v1 + 1.0 - v).abs() < 1e-9);
         assert_eq!(c.field_only().height, 240);
         assert_eq!(c.field_only().fy, 395.0);
+    }
+
+    #[test]
+    fn errors_of_a_synthetic_camera() {
+        let c = cam().with_errors(0.01, [1.5, -2.0]);
+        assert!((c.fx - 818.1).abs() < 1e-9 && (c.fy - 797.9).abs() < 1e-9);
+        assert_eq!((c.cx, c.cy, c.distortion), (322.5, 236.0, cam().distortion));
     }
 
     #[test]
