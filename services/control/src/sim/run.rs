@@ -69,7 +69,7 @@ impl RunSpec {
             scenario,
             model,
             vision_ticks,
-            config: ControlSection::default(),
+            config: servo_config::SystemConfig::embedded().control,
             gain: None,
             smith_a: None,
             smith_b: None,
