@@ -5,6 +5,16 @@
 //! [[re, im], ...]}`, coefficients in powers of z^-1, poles the roots of `A P + B Q` (see
 //! `servo_control::design`), sorted by descending real, then imaginary part.
 
+/// `println!` that ends quietly when stdout is closed (`servo ... | head`), instead of panicking.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if writeln!(std::io::stdout().lock(), $($arg)*).is_err() {
+            return Ok(ExitCode::SUCCESS);
+        }
+    }};
+}
+
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::Context;
@@ -99,9 +109,9 @@ pub fn run(cmd: DesignCmd) -> anyhow::Result<ExitCode> {
         }
     };
     if common.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&design))?);
+        outln!("{}", serde_json::to_string_pretty(&to_json(&design))?);
     } else {
-        print_text(&design);
+        return print_text(&design);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -139,18 +149,19 @@ fn poly_text(c: &[f64]) -> String {
         .join(" ")
 }
 
-fn print_text(d: &Design) {
+fn print_text(d: &Design) -> anyhow::Result<ExitCode> {
     let TransferFunction {
         numerator,
         denominator,
     } = &d.controller;
-    println!(
+    outln!(
         "C(z) = ({}) / ({})",
         poly_text(numerator),
         poly_text(denominator)
     );
-    println!("closed-loop poles (roots of A P + B Q):");
+    outln!("closed-loop poles (roots of A P + B Q):");
     for p in &d.closed_loop_poles {
-        println!("  {:+.12} {:+.12}i   |p| = {:.6}", p.re, p.im, p.norm());
+        outln!("  {:+.12} {:+.12}i   |p| = {:.6}", p.re, p.im, p.norm());
     }
+    Ok(ExitCode::SUCCESS)
 }

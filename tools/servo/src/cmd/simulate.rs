@@ -7,6 +7,16 @@
 //! step6 / moving6 one such object under "translation" (mm) and one under "rotation" (degrees).
 //! With `--compare`, `{"runs": [one object per controller]}`. Non-finite values print as null.
 
+/// `println!` that ends quietly when stdout is closed (`servo ... | head`), instead of panicking.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if writeln!(std::io::stdout().lock(), $($arg)*).is_err() {
+            return Ok(ExitCode::SUCCESS);
+        }
+    }};
+}
+
 use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::{Context, bail};
@@ -169,10 +179,10 @@ pub fn run(a: SimulateArgs) -> anyhow::Result<ExitCode> {
         } else {
             docs[0].clone()
         };
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         for (k, o) in &runs {
-            print_text(*k, scenario, model, a.vision_ticks, o);
+            print_text(*k, scenario, model, a.vision_ticks, o)?;
         }
     }
     if let Some(path) = &a.csv {
@@ -249,13 +259,19 @@ fn run_json(
     })
 }
 
-fn print_text(k: ControllerKind, sc: Scenario, model: ModelKind, n: u32, o: &RunOutput) {
+fn print_text(
+    k: ControllerKind,
+    sc: Scenario,
+    model: ModelKind,
+    n: u32,
+    o: &RunOutput,
+) -> anyhow::Result<ExitCode> {
     let model = if model == ModelKind::Design {
         "design"
     } else {
         "multirate"
     };
-    let u = o.unit;
+    let u = if o.unit == "1" { "" } else { o.unit };
     let step = |m: &StepMetrics, u: &str| {
         format!(
             "overshoot {:.2} %, settling (2 %) {:.3} s, rise (10-90 %) {:.3} s, steady-state error {:.4} {u}",
@@ -288,11 +304,12 @@ fn print_text(k: ControllerKind, sc: Scenario, model: ModelKind, n: u32, o: &Run
             track(rotation, "deg")
         ),
     };
-    println!(
+    outln!(
         "{} / {} / {model} / N = {n}:\n    {text}",
         name(k),
         sc.name()
     );
+    Ok(ExitCode::SUCCESS)
 }
 
 fn write_csv(path: &std::path::Path, runs: &[(ControllerKind, RunOutput)]) -> anyhow::Result<()> {
