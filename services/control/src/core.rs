@@ -118,7 +118,7 @@ impl TrackingLaw {
                 t.jerk_sigma_deg_s3.to_radians(),
                 t.jump_sigmas,
             )
-            .with_shrink_sigmas(t.shrink_sigmas),
+            .with_shrink_sigmas(t.shrink_sigmas, t.rotation_shrink_sigmas),
             feedback_per_tick: t.feedback_per_tick,
             pending_ticks: (t.pending_ticks as usize).min(MAX_PENDING),
             lead_s: t.lead_s,

@@ -166,7 +166,7 @@ pub struct ObjectTracker {
     restart_gap_s: f64,
     /// Velocity and acceleration enter the prediction shrunk by `x^2 / (x^2 + (k sigma)^2)`:
     /// an estimate within noise of zero is not extrapolated (the object at rest stays still).
-    shrink_sigmas: f64,
+    shrink_sigmas: [f64; 2],
     jumps: u64,
 }
 
@@ -189,7 +189,7 @@ impl ObjectTracker {
             t: 0.0,
             initialised: false,
             restart_gap_s: 1.0,
-            shrink_sigmas: 0.0,
+            shrink_sigmas: [0.0; 2],
             jumps: 0,
         }
     }
@@ -279,21 +279,23 @@ impl ObjectTracker {
 
     fn derivative(&self, k: usize) -> (Vector3<f64>, Vector3<f64>) {
         let (p, r) = (&self.pos, &self.rot_axes);
-        let c = self.shrink_sigmas * self.shrink_sigmas;
-        let f = |f: &KinematicFilter| {
+        let f = |f: &KinematicFilter, c: f64| {
             let x = f.ff[k - 1];
             let v = c * f.p[(k, k)];
             if v > 0.0 { x * x * x / (x * x + v) } else { x }
         };
+        let ct = self.shrink_sigmas[0] * self.shrink_sigmas[0];
+        let cr = self.shrink_sigmas[1] * self.shrink_sigmas[1];
         (
-            Vector3::new(f(&p[0]), f(&p[1]), f(&p[2])),
-            Vector3::new(f(&r[0]), f(&r[1]), f(&r[2])),
+            Vector3::new(f(&p[0], ct), f(&p[1], ct), f(&p[2], ct)),
+            Vector3::new(f(&r[0], cr), f(&r[1], cr), f(&r[2], cr)),
         )
     }
 
-    /// Sets the shrinkage of velocity and acceleration in the prediction (0: none).
-    pub fn with_shrink_sigmas(mut self, k: f64) -> Self {
-        self.shrink_sigmas = k.max(0.0);
+    /// Sets the shrinkage of velocity and acceleration in the prediction, for translation and
+    /// for rotation (0: none).
+    pub fn with_shrink_sigmas(mut self, translation: f64, rotation: f64) -> Self {
+        self.shrink_sigmas = [translation.max(0.0), rotation.max(0.0)];
         self
     }
 

@@ -68,6 +68,9 @@ pub struct TrackingSection {
     /// Velocity and acceleration estimates within about this many standard deviations of zero
     /// are shrunk towards zero before they are extrapolated (0: never).
     pub shrink_sigmas: f64,
+    /// The same for the rotation's estimates: its noise reaches the gripper through the lever of
+    /// the desired pose (0.6 m), so it is shrunk harder.
+    pub rotation_shrink_sigmas: f64,
     /// Residual errors well below this are corrected gently (the gain scaled by
     /// e^2 / (e^2 + zone^2)): pose noise is not followed tick by tick. Millimetres, translation.
     pub soft_zone_mm: f64,
@@ -91,6 +94,7 @@ impl Default for TrackingSection {
             jerk_sigma_deg_s3: 0.03,
             jump_sigmas: 8.0,
             shrink_sigmas: 1.0,
+            rotation_shrink_sigmas: 3.0,
             soft_zone_mm: 0.5,
             soft_zone_deg: 0.05,
             feedback_per_tick: 0.6,
