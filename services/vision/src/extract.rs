@@ -163,6 +163,8 @@ pub struct Extractor {
     parent: Vec<u32>,
     comps: Vec<Comp>,
     blobs: Vec<Blob>,
+    /// Threshold margin from the background: `min_contrast`, or 8 noise sigmas if larger.
+    margin: u8,
 }
 
 impl Extractor {
@@ -178,6 +180,7 @@ impl Extractor {
             parent: Vec::with_capacity(4096),
             comps: Vec::with_capacity(4096),
             blobs: Vec::with_capacity(1024),
+            margin: params.min_contrast,
         }
     }
 
@@ -199,6 +202,7 @@ impl Extractor {
             t => t.max(4),
         };
         let (tw, th) = (w.div_ceil(t), h.div_ceil(t));
+        self.margin = noise_margin(img, self.params.min_contrast);
         self.tile_stats(img, t, tw, th);
         self.label_frame(img, t, tw, th);
         let max_area = (self.params.max_area_fraction * (w * h) as f64) as u64;
@@ -235,11 +239,11 @@ impl Extractor {
             lo = lo.min(r.iter().copied().fold(255, u8::min));
             hi = hi.max(r.iter().copied().fold(0, u8::max));
         }
-        if hi.saturating_sub(lo) < self.params.min_contrast {
+        if hi.saturating_sub(lo) < self.margin {
             return None;
         }
         let mid = (lo as u16 + hi as u16).div_ceil(2) as u8;
-        let mc = self.params.min_contrast;
+        let mc = self.margin;
         let thr = match self.params.polarity {
             Polarity::Dark => mid.min(hi.saturating_sub(mc)),
             Polarity::Light => mid.saturating_sub(1).max(lo.saturating_add(mc)),
@@ -312,11 +316,11 @@ impl Extractor {
             for tx in 0..tw {
                 let i = ty * tw + tx;
                 let (lo, hi) = (self.lo[i], self.hi[i]);
-                let off = hi.saturating_sub(lo) < self.params.min_contrast;
+                let off = hi.saturating_sub(lo) < self.margin;
                 // The midpoint, but never closer than `min_contrast` to the background level,
                 // so that noise in a tile with little else in it does not become foreground.
                 let mid = (lo as u16 + hi as u16).div_ceil(2) as u8;
-                let mc = self.params.min_contrast;
+                let mc = self.margin;
                 let thr = if dark {
                     mid.min(hi.saturating_sub(mc))
                 } else {
@@ -494,6 +498,33 @@ impl Extractor {
             self.blobs.push(b);
         }
     }
+}
+
+/// The threshold's margin from the background level: `min_contrast`, or eight times the sensor
+/// noise if that is larger (noise estimated from the median absolute difference of neighbouring
+/// pixels on 32 rows, which edges barely move), so noise never becomes foreground.
+fn noise_margin(img: &GrayImage<'_>, min_contrast: u8) -> u8 {
+    let mut hist = [0u32; 256];
+    let mut n = 0u32;
+    // About 32 rows, whatever the image size.
+    for y in (0..img.height()).step_by((img.height() / 32).max(1)) {
+        let r = img.row(y);
+        for w in r.windows(2) {
+            hist[w[0].abs_diff(w[1]) as usize] += 1;
+        }
+        n += r.len().saturating_sub(1) as u32;
+    }
+    let (mut acc, mut median) = (0u32, 0usize);
+    for (v, c) in hist.iter().enumerate() {
+        acc += c;
+        if 2 * acc >= n {
+            median = v;
+            break;
+        }
+    }
+    // |difference of two N(0, s^2)| has median 0.954 s; integer grey levels add ~0.5.
+    let sigma = (median as f64 + 0.5) / 0.954;
+    (8.0 * sigma).round().clamp(min_contrast as f64, 200.0) as u8
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
