@@ -339,3 +339,23 @@ fn a_small_target_among_many_dot_like_blobs() {
     let found = ordered(&img, &cam, &target).unwrap();
     assert!(max_err(&found, &t, true) < 0.15);
 }
+
+#[test]
+fn heavy_sensor_noise_is_not_foreground() {
+    let target = TargetSpec::default();
+    let cam = camera(640);
+    for noise in [8.0, 16.0] {
+        let mut r = renderer(cam, &target, noise, 1.2, 12);
+        let p = pose(0.7, 25.0, 30.0, 10.0, [0.0, 0.0]);
+        let img = r.render_to_vec(&p);
+        let g = GrayImage::packed(&img, 640, 480).unwrap();
+        let mut ex = Extractor::new(ExtractParams::new(target.polarity));
+        // Only the dots survive: noise makes no candidate blobs at all.
+        assert_eq!(ex.extract(&g).unwrap().len(), 25, "noise {noise}");
+        let found = ordered(&img, &cam, &target).unwrap();
+        assert!(
+            max_err(&found, &truth(&p, &cam, &target), true) < 0.3,
+            "noise {noise}"
+        );
+    }
+}
