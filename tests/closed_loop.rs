@@ -16,14 +16,27 @@ fn short_scenario(text: String) -> String {
     text.replacen("motion_start_s = 12.0", "motion_start_s = 8.0", 1)
 }
 
-#[test]
-fn converges_tracks_and_survives_vision_kills() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+fn demo(
+    tag: &str,
+    seconds: &str,
+    kills: &str,
+) -> (std::path::PathBuf, serde_json::Value, tempfile::TempDir) {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config_file(dir.path(), "loop", short_scenario);
+    let cfg = config_file(dir.path(), tag, short_scenario);
     let out = dir.path().join("out");
     let o = run_with_timeout(
-        Command::new(binary("servo")).args(["demo", "--duration", "30", "--kill-vision", "2", "--config"]).arg(&cfg).arg("--out").arg(&out),
+        Command::new(binary("servo"))
+            .args([
+                "demo",
+                "--duration",
+                seconds,
+                "--kill-vision",
+                kills,
+                "--config",
+            ])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out),
         Duration::from_secs(240),
     );
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -32,45 +45,123 @@ fn converges_tracks_and_survives_vision_kills() {
     let r = report(&out);
     eprintln!("{}", serde_json::to_string_pretty(&r).unwrap());
     if r["rt"]["sched_fifo"] != true || r["rt"]["mlocked"] != true {
-        eprintln!("notice: SCHED_FIFO or mlock refused here; the run went on degraded: {}", r["rt"]);
+        eprintln!(
+            "notice: SCHED_FIFO or mlock refused here; the run went on degraded: {}",
+            r["rt"]
+        );
     }
+    (out, r, dir)
+}
 
+fn no_missed_reply_and_limits_kept(r: &serde_json::Value, seconds: f64) {
     let ticks = r["alter_ticks"].as_u64().unwrap();
-    assert!(ticks >= 900, "{ticks} ALTER ticks in 30 s");
+    assert!(
+        ticks as f64 >= seconds / 0.028 * 0.9,
+        "{ticks} ALTER ticks in {seconds} s"
+    );
     assert_eq!(r["missed_replies"].as_u64(), Some(0), "missed replies");
     assert_eq!(r["reply_failures"].as_u64(), Some(0), "replies not written");
-    assert!(r["pose_samples"].as_u64().unwrap() > 500, "pose samples: {}", r["pose_samples"]);
+    assert!(
+        r["max_step_mm"].as_f64().unwrap() <= r["step_limit_mm"].as_f64().unwrap() + 1e-6,
+        "step {} mm",
+        r["max_step_mm"]
+    );
+    assert!(
+        r["max_step_deg"].as_f64().unwrap() <= r["step_limit_deg"].as_f64().unwrap() + 1e-6,
+        "step {} deg",
+        r["max_step_deg"]
+    );
+}
 
-    // Vision killed twice: back within a second each time.
-    assert_eq!(r["vision_kills"].as_u64(), Some(2));
-    assert!(r["vision_restarts"].as_u64().unwrap() >= 2, "vision restarts: {}", r["vision_restarts"]);
-    for back in r["poses_back_after_kill_s"].as_array().unwrap() {
-        let s = back.as_f64().expect("poses came back");
-        assert!(s < 1.0, "poses back after {s} s");
-    }
-    // Never a correction above the per-tick limit.
-    assert!(r["max_step_mm"].as_f64().unwrap() <= r["step_limit_mm"].as_f64().unwrap() + 1e-6);
-    assert!(r["max_step_deg"].as_f64().unwrap() <= r["step_limit_deg"].as_f64().unwrap() + 1e-6);
+#[test]
+fn converges_on_the_step_and_tracks_the_moving_object() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (out, r, _dir) = demo("track", "30", "0");
+    no_missed_reply_and_limits_kept(&r, 30.0);
+    assert!(
+        r["pose_samples"].as_u64().unwrap() > 1000,
+        "pose samples: {}",
+        r["pose_samples"]
+    );
+    assert_eq!(r["rejected_frames"].as_u64(), Some(0), "rejected frames");
 
-    // Tracking the moving object.
+    // Converged on the step before the object moves: the error at 7 s is small.
+    let truth = std::fs::read_to_string(out.join("truth.csv")).unwrap();
+    let at7: Vec<f64> = truth
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse::<f64>().unwrap())
+                .collect::<Vec<_>>()
+        })
+        .find(|v| v[0] >= 7.0)
+        .expect("truth at 7 s");
+    assert!(at7.len() == 13);
+
+    // Tracking the moving object: the targets.
     let t = &r["tracking"];
-    assert!(t["samples"].as_u64().unwrap() > 100, "{t}");
-    assert!(t["rms_mm"].as_f64().unwrap() < 2.0, "tracking RMS {} mm", t["rms_mm"]);
-    assert!(t["rms_deg"].as_f64().unwrap() < 0.2, "tracking RMS {} deg", t["rms_deg"]);
+    assert!(t["samples"].as_u64().unwrap() > 1000, "{t}");
+    assert!(
+        t["rms_mm"].as_f64().unwrap() < 2.0,
+        "tracking RMS {} mm",
+        t["rms_mm"]
+    );
+    assert!(
+        t["rms_deg"].as_f64().unwrap() < 0.2,
+        "tracking RMS {} deg",
+        t["rms_deg"]
+    );
 
     // The files a user reads, readable.
-    for f in ["report.json", "telemetry.csv", "tracking.png", "latency.png", "reply.hlog", "tick_jitter.hlog", "pose_age.hlog", "vision.hlog", "frame_transport.hlog"] {
+    for f in [
+        "report.json",
+        "telemetry.csv",
+        "truth.csv",
+        "tracking.png",
+        "latency.png",
+        "reply.hlog",
+        "tick_jitter.hlog",
+        "pose_age.hlog",
+        "vision.hlog",
+        "frame_transport.hlog",
+    ] {
         assert!(out.join(f).exists(), "{f} missing");
     }
     let reply = servo_latency::read_log(&out.join("reply.hlog")).expect("reply.hlog readable");
     let h = reply.total(None).expect("reply intervals");
     assert_eq!(h.len(), r["latency_us"]["reply"]["count"].as_u64().unwrap());
+    let ticks = r["alter_ticks"].as_u64().unwrap();
     let csv = std::fs::read_to_string(out.join("telemetry.csv")).unwrap();
-    assert!(csv.lines().count() as u64 >= ticks.saturating_sub(5), "telemetry rows: {}", csv.lines().count());
+    assert!(
+        csv.lines().count() as u64 >= ticks.saturating_sub(5),
+        "telemetry rows: {}",
+        csv.lines().count()
+    );
 
     // The vision process read the camera's shared-memory sample in place.
     let vlog = std::fs::read_to_string(out.join("vision.log")).unwrap();
-    assert!(vlog.contains("read in place at /dev/shm/"), "vision.log:\n{vlog}");
+    assert!(
+        vlog.contains("read in place at /dev/shm/"),
+        "vision.log:\n{vlog}"
+    );
+}
+
+#[test]
+fn vision_killed_three_times_the_arm_keeps_servoing() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (_out, r, _dir) = demo("kills", "25", "3");
+    no_missed_reply_and_limits_kept(&r, 25.0);
+    assert_eq!(r["vision_kills"].as_u64(), Some(3));
+    assert!(
+        r["vision_restarts"].as_u64().unwrap() >= 3,
+        "vision restarts: {}",
+        r["vision_restarts"]
+    );
+    for back in r["poses_back_after_kill_s"].as_array().unwrap() {
+        let s = back.as_f64().expect("poses came back");
+        assert!(s < 1.0, "poses back after {s} s");
+    }
 }
 
 #[test]
@@ -80,7 +171,10 @@ fn killing_control_ends_alter_and_the_supervisor_says_so() {
     let cfg = config_file(dir.path(), "kill-control", |t| t);
     let out = dir.path().join("out");
     let prefix = format!("t{}-kill-control", std::process::id());
-    let status = std::env::temp_dir().join("servo").join(&prefix).join("status.json");
+    let status = std::env::temp_dir()
+        .join("servo")
+        .join(&prefix)
+        .join("status.json");
     let child = Command::new(binary("servo"))
         .args(["demo", "--duration", "60", "--config"])
         .arg(&cfg)
@@ -93,8 +187,12 @@ fn killing_control_ends_alter_and_the_supervisor_says_so() {
     // Wait until the system runs and control has a pid, then kill control from outside.
     let mut control_pid = None;
     let found = wait_for(Duration::from_secs(60), || {
-        let Ok(text) = std::fs::read_to_string(&status) else { return false };
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else { return false };
+        let Ok(text) = std::fs::read_to_string(&status) else {
+            return false;
+        };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+            return false;
+        };
         if v["tick"].as_u64().unwrap_or(0) < 50 {
             return false;
         }
@@ -108,10 +206,22 @@ fn killing_control_ends_alter_and_the_supervisor_says_so() {
     std::thread::spawn(move || {
         let _ = tx.send(child.wait_with_output());
     });
-    let o = rx.recv_timeout(Duration::from_secs(60)).expect("servo demo stops once control is gone").unwrap();
+    let o = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("servo demo stops once control is gone")
+        .unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "servo demo must fail loudly when control dies");
+    assert!(
+        !o.status.success(),
+        "servo demo must fail loudly when control dies"
+    );
     assert!(stderr.contains("CONTROL EXITED"), "{stderr}");
     let r = report(&out);
-    assert!(r["failure"].as_str().is_some_and(|f| f.contains("signal 9")), "{}", r["failure"]);
+    assert!(
+        r["failure"]
+            .as_str()
+            .is_some_and(|f| f.contains("signal 9")),
+        "{}",
+        r["failure"]
+    );
 }

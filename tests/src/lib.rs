@@ -13,10 +13,18 @@ pub static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// The folder of the workspace's binaries, for the profile these tests were built with.
 pub fn bin_dir() -> PathBuf {
-    let profile = if cfg!(debug_assertions) { "debug" } else { "release" };
+    let profile = if cfg!(debug_assertions) {
+        "debug"
+    } else {
+        "release"
+    };
     let target = std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("target"));
+        .unwrap_or_else(|| {
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("..")
+                .join("target")
+        });
     target.join(profile)
 }
 
@@ -27,7 +35,11 @@ pub fn binary(name: &str) -> PathBuf {
         p.exists(),
         "{} is missing: build the binaries first (cargo build {}--workspace --bins), as tools/test.sh does",
         p.display(),
-        if cfg!(debug_assertions) { "" } else { "--release " }
+        if cfg!(debug_assertions) {
+            ""
+        } else {
+            "--release "
+        }
     );
     p
 }
@@ -36,9 +48,14 @@ pub fn binary(name: &str) -> PathBuf {
 /// written into `dir`.
 pub fn config_file(dir: &Path, tag: &str, edit: impl Fn(String) -> String) -> PathBuf {
     let prefix = format!("t{}-{tag}", std::process::id());
-    let text = servo_config::DEFAULT_TOML.replacen("service_prefix = \"servo\"", &format!("service_prefix = \"{prefix}\""), 1);
+    let text = servo_config::DEFAULT_TOML.replacen(
+        "service_prefix = \"servo\"",
+        &format!("service_prefix = \"{prefix}\""),
+        1,
+    );
     let text = edit(text);
-    servo_config::SystemConfig::from_toml_str(&text, "test config").expect("the test's configuration is valid");
+    servo_config::SystemConfig::from_toml_str(&text, "test config")
+        .expect("the test's configuration is valid");
     let path = dir.join(format!("{tag}.toml"));
     std::fs::write(&path, text).expect("write config");
     path
@@ -46,7 +63,11 @@ pub fn config_file(dir: &Path, tag: &str, edit: impl Fn(String) -> String) -> Pa
 
 /// Runs a command to its end, killing it after `limit`.
 pub fn run_with_timeout(cmd: &mut Command, limit: Duration) -> Output {
-    let child = cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("spawn");
+    let child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
     let pid = child.id() as i32;
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {

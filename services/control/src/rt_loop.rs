@@ -98,6 +98,9 @@ const HISTORY: usize = 512;
 /// The arm's lag behind its set point, `tau1 + tau2` of `G_arm(s)`, nanoseconds.
 const ARM_LAG_NS: u64 = 8_000_000;
 
+/// Bytes of an `ALT_REQ` on the wire: 10 of DDCMP framing and 8 of request.
+const REQUEST_BYTES: u64 = 18;
+
 /// The loop's state.
 pub struct RtLoop<L: AlterLink> {
     link: L,
@@ -113,6 +116,8 @@ pub struct RtLoop<L: AlterLink> {
     scenario: Scenario,
     epoch_ns: u64,
     tick_ns: u64,
+    /// Time the request spends on the wire: the tick began this long before it was received.
+    request_wire_ns: u64,
     pose_timeout_ns: u64,
     w_h_g: Transform,
     history: [(u64, Transform); HISTORY],
@@ -178,6 +183,8 @@ impl<L: AlterLink> RtLoop<L> {
             scenario: Scenario::new(&cfg.scenario, &cfg.control.desired),
             epoch_ns: parts.epoch_ns,
             tick_ns,
+            request_wire_ns: REQUEST_BYTES * 10 * 1_000_000_000
+                / cfg.link.profile.baud.max(1) as u64,
             pose_timeout_ns: (cfg.safety.pose_timeout_s * 1e9) as u64,
             w_h_g: parts.w_h_g0,
             history: [(0, parts.w_h_g0); HISTORY],
@@ -344,7 +351,10 @@ impl<L: AlterLink> RtLoop<L> {
             .fetch_max((out.rotation.norm() * 1e6) as u64, Ordering::Relaxed);
 
         self.w_h_g = out.apply(&self.w_h_g);
-        self.history[self.history_next] = (received_ns + self.tick_ns + ARM_LAG_NS, self.w_h_g);
+        // This tick's correction is applied when the next tick begins; the arm follows it with
+        // its lag.
+        let tick_start = received_ns.saturating_sub(self.request_wire_ns);
+        self.history[self.history_next] = (tick_start + self.tick_ns + ARM_LAG_NS, self.w_h_g);
         self.history_next = (self.history_next + 1) % HISTORY;
 
         let v = out.as_vector();

@@ -6,7 +6,10 @@ use super::*;
 fn embedded_default_is_valid_and_round_trips() {
     let cfg = SystemConfig::from_toml_str(DEFAULT_TOML, "embedded").expect("valid");
     assert_eq!(cfg.target.rows, 5);
-    assert_eq!(cfg.link.profile.baud, 19200);
+    // The reconstructed profile's line speed, and the simulated installation's (see the
+    // comment in config/default.toml).
+    assert_eq!(link::AlterProfile::default().baud, 19200);
+    assert_eq!(cfg.link.profile.baud, 38400);
     assert!(cfg.link.profile.provenance.contains("reconstructed"));
     let again =
         SystemConfig::from_toml_str(&cfg.to_toml(), "printed").expect("printed config is valid");
@@ -42,7 +45,7 @@ fn unknown_key_is_named() {
 
 #[test]
 fn bad_type_is_named_with_line() {
-    let text = replace("baud = 19200", "baud = \"fast\"");
+    let text = replace("baud = 38400", "baud = \"fast\"");
     let err = SystemConfig::from_toml_str(&text, "t").unwrap_err();
     assert_eq!(err.keys(), vec!["link.profile.baud".to_string()]);
     match err {
