@@ -145,7 +145,10 @@ fn run(args: Args) -> anyhow::Result<()> {
         if frames_seen == 0 {
             // Show where the frame is read from: the camera's shared-memory segment itself.
             let at = servo_messages::shm::mapping_of(frame.payload().as_ptr());
-            eprintln!("servo-vision: first frame read in place at {}", at.as_deref().unwrap_or("an anonymous mapping"));
+            eprintln!(
+                "servo-vision: first frame read in place at {}",
+                at.as_deref().unwrap_or("an anonymous mapping")
+            );
         }
         frames_seen += 1;
         let h = *frame.user_header();

@@ -23,6 +23,14 @@ enum Command {
     /// Print or validate the system configuration.
     #[command(subcommand)]
     Config(cmd::config::ConfigCmd),
+    /// The main job: the simulated closed loop running its scenario, then a report.
+    Demo(cmd::demo::DemoArgs),
+    /// Start the configured system and supervise it until Ctrl-C.
+    Up(cmd::demo::UpArgs),
+    /// Restart the vision process of a running system while the arm keeps servoing.
+    Restart(cmd::demo::RestartArgs),
+    /// Show the processes, rates and latency of a running system.
+    Status(cmd::demo::StatusArgs),
     /// Measure wake-up latency on a real-time core, like cyclictest (or a live link's period).
     Jitter(cmd::jitter::JitterArgs),
     /// Percentile tables, .hgrm and plots of HdrHistogram interval logs.
@@ -47,6 +55,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Config(c) => cmd::config::run(c),
+        Command::Demo(a) => cmd::demo::demo(a),
+        Command::Up(a) => cmd::demo::up(a),
+        Command::Restart(a) => cmd::demo::restart(a),
+        Command::Status(a) => cmd::demo::status(a),
         Command::Jitter(a) => cmd::jitter::run(a),
         Command::Report(a) => cmd::report::run(a),
         Command::RtCheck(a) => cmd::rt_check::run(a),

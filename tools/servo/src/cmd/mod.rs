@@ -1,11 +1,13 @@
 //! One module per subcommand of `servo`.
 
+pub mod calib;
 pub mod config;
+pub mod demo;
 pub mod design;
 pub mod jitter;
-pub mod report;
-pub mod rt_check;
-pub mod calib;
 pub mod link;
 pub mod pose;
+pub mod report;
+pub mod rt_check;
 pub mod simulate;
+pub mod supervise;
