@@ -30,6 +30,7 @@ pub struct GridFinder {
     cells: Vec<i32>,
     used: Vec<bool>,
     queue: Vec<(i32, i32)>,
+    moved: Vec<((i32, i32), i32)>,
     seeds: Vec<(f64, u32)>,
     order: Vec<u32>,
 }
@@ -58,7 +59,8 @@ impl Grown {
 
 impl GridFinder {
     pub fn new(rows: u32, cols: u32) -> Self {
-        let l = rows.max(cols) as i32 + 1;
+        // Room for a grid grown in a sheared lattice basis (see `unshear`).
+        let l = 2 * rows.max(cols) as i32 + 2;
         let d = (2 * l + 1) as usize;
         Self {
             rows,
@@ -69,6 +71,7 @@ impl GridFinder {
             cells: vec![-1; d * d],
             used: Vec::with_capacity(256),
             queue: Vec::with_capacity(d * d),
+            moved: Vec::with_capacity(d * d),
             seeds: Vec::with_capacity(256),
             order: Vec::with_capacity((rows * cols) as usize),
         }
@@ -118,7 +121,10 @@ impl GridFinder {
         let mut ambiguous = false;
         for s in 0..self.seeds.len().min(MAX_SEEDS) {
             let seed = self.seeds[s].1;
-            let g = self.grow(blobs, seed);
+            let mut g = self.grow(blobs, seed);
+            if !g.overflow && g.count == expected && g.count != g.span().0 * g.span().1 {
+                g = self.unshear(&g).unwrap_or(g);
+            }
             let (si, sj) = g.span();
             let full = g.count == si * sj;
             if g.overflow || g.count > expected || si.max(sj) > self.rows.max(self.cols) {
@@ -269,8 +275,66 @@ impl GridFinder {
         self.cells[((i + self.l) * d + (j + self.l)) as usize] = v;
     }
 
+    /// Under strong perspective a diagonal neighbour can be nearer than the true one, and the
+    /// grid grows in a sheared lattice basis (a parallelogram of cells). Finds the shear
+    /// (i + k j or j + k i, |k| <= 3) that makes it the full rows x cols rectangle and rewrites
+    /// the lattice with it.
+    fn unshear(&mut self, g: &Grown) -> Option<Grown> {
+        let expected = self.rows * self.cols;
+        for on_i in [true, false] {
+            for k in [-1, 1, -2, 2, -3, 3] {
+                let map = |(i, j): (i32, i32)| if on_i { (i + k * j, j) } else { (i, j + k * i) };
+                let (mut imin, mut imax, mut jmin, mut jmax) =
+                    (i32::MAX, i32::MIN, i32::MAX, i32::MIN);
+                for &c in &self.queue {
+                    let (i, j) = map(c);
+                    imin = imin.min(i);
+                    imax = imax.max(i);
+                    jmin = jmin.min(j);
+                    jmax = jmax.max(j);
+                }
+                let (si, sj) = ((imax - imin + 1) as u32, (jmax - jmin + 1) as u32);
+                if si * sj != expected || si.max(sj) > self.rows.max(self.cols) {
+                    continue;
+                }
+                // Rewrite: read every cell, clear, write at the new coordinates (from 0).
+                self.moved.clear();
+                for qi in 0..self.queue.len() {
+                    let c = self.queue[qi];
+                    let v = self.cell(c.0, c.1).unwrap_or(-1);
+                    self.moved.push((map(c), v));
+                }
+                for qi in 0..self.queue.len() {
+                    let (i, j) = self.queue[qi];
+                    self.set(i, j, -1);
+                }
+                for qi in 0..self.moved.len() {
+                    let ((i, j), v) = self.moved[qi];
+                    let (ni, nj) = (i - imin, j - jmin);
+                    self.set(ni, nj, v);
+                    self.queue[qi] = (ni, nj);
+                }
+                return Some(Grown {
+                    count: g.count,
+                    imin: 0,
+                    imax: si as i32 - 1,
+                    jmin: 0,
+                    jmax: sj as i32 - 1,
+                    overflow: false,
+                });
+            }
+        }
+        None
+    }
+
     fn grow(&mut self, blobs: &[Blob], seed: u32) -> Grown {
-        self.cells.iter_mut().for_each(|c| *c = -1);
+        // Clear the previous lattice through its cell list (cheaper than the whole array).
+        for qi in 0..self.queue.len() {
+            let (i, j) = self.queue[qi];
+            if self.cell(i, j).is_some() {
+                self.set(i, j, -1);
+            }
+        }
         self.used.iter_mut().for_each(|u| *u = false);
         let mut g = Grown::default();
         let ps = blobs[seed as usize];

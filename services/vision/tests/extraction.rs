@@ -359,3 +359,25 @@ fn heavy_sensor_noise_is_not_foreground() {
         );
     }
 }
+
+#[test]
+fn strong_tilt_where_a_diagonal_is_nearer_than_a_neighbour() {
+    // At 50 to 60 degrees a diagonal neighbour can be nearer than the next dot of the column:
+    // the grid grows in a sheared lattice basis and is straightened (`GridFinder::unshear`).
+    let target = TargetSpec::default();
+    let cam = camera(640);
+    let mut r = renderer(cam, &target, 2.0, 0.8, 13);
+    for (tilt, az, roll) in [
+        (60.0, 120.0, 10.0),
+        (55.0, 300.0, 30.0),
+        (50.0, 45.0, -30.0),
+    ] {
+        let p = pose(0.6, tilt, az, roll, [0.0, 0.0]);
+        let found = ordered(&r.render_to_vec(&p), &cam, &target)
+            .unwrap_or_else(|e| panic!("tilt {tilt} az {az}: {e}"));
+        assert!(
+            max_err(&found, &truth(&p, &cam, &target), true) < 0.2,
+            "tilt {tilt} az {az}"
+        );
+    }
+}
