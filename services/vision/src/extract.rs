@@ -53,7 +53,7 @@ impl ExtractParams {
             max_area_fraction: 0.05,
             max_aspect: 3.5,
             fill_tolerance: 0.12,
-            max_candidates: 2000,
+            max_candidates: 20_000,
         }
     }
 }

@@ -31,6 +31,8 @@ pub struct GridFinder {
     used: Vec<bool>,
     queue: Vec<(i32, i32)>,
     moved: Vec<((i32, i32), i32)>,
+    by_x: Vec<u32>,
+    rank: Vec<u32>,
     seeds: Vec<(f64, u32)>,
     order: Vec<u32>,
 }
@@ -72,6 +74,8 @@ impl GridFinder {
             used: Vec::with_capacity(256),
             queue: Vec::with_capacity(d * d),
             moved: Vec::with_capacity(d * d),
+            by_x: Vec::with_capacity(256),
+            rank: Vec::with_capacity(256),
             seeds: Vec::with_capacity(256),
             order: Vec::with_capacity((rows * cols) as usize),
         }
@@ -223,25 +227,77 @@ impl GridFinder {
         })
     }
 
+    /// The K nearest candidates of every candidate: candidates sorted by x, each scanning
+    /// outwards until the horizontal distance alone exceeds its K-th best (about n log n for
+    /// spread-out blobs rather than n^2).
     fn neighbours(&mut self, blobs: &[Blob]) {
         let n = self.cand.len();
+        self.by_x.clear();
+        self.by_x.extend(0..n as u32);
+        let cand = &self.cand;
+        self.by_x.sort_unstable_by(|&p, &q| {
+            blobs[cand[p as usize] as usize]
+                .x
+                .total_cmp(&blobs[cand[q as usize] as usize].x)
+        });
+        self.rank.clear();
+        self.rank.resize(n, 0);
+        for (r, &slot) in self.by_x.iter().enumerate() {
+            self.rank[slot as usize] = r as u32;
+        }
         self.nbrs.clear();
         for a in 0..n {
             let pa = &blobs[self.cand[a] as usize];
             let mut best = [(f64::MAX, u32::MAX); K];
-            for b in 0..n {
-                if a == b {
-                    continue;
-                }
-                let pb = &blobs[self.cand[b] as usize];
-                let d = (pa.x - pb.x).powi(2) + (pa.y - pb.y).powi(2);
+            let offer = |d: f64, id: u32, best: &mut [(f64, u32); K]| {
                 if d < best[K - 1].0 {
                     let mut k = K - 1;
                     while k > 0 && best[k - 1].0 > d {
                         best[k] = best[k - 1];
                         k -= 1;
                     }
-                    best[k] = (d, self.cand[b]);
+                    best[k] = (d, id);
+                }
+            };
+            let r = self.rank[a] as usize;
+            let (mut lo, mut hi) = (r, r + 1);
+            let (mut left_open, mut right_open) = (true, true);
+            while left_open || right_open {
+                if left_open {
+                    if lo == 0 {
+                        left_open = false;
+                    } else {
+                        lo -= 1;
+                        let pb = &blobs[self.cand[self.by_x[lo] as usize] as usize];
+                        let dx2 = (pa.x - pb.x).powi(2);
+                        if dx2 > best[K - 1].0 {
+                            left_open = false;
+                        } else {
+                            offer(
+                                dx2 + (pa.y - pb.y).powi(2),
+                                self.cand[self.by_x[lo] as usize],
+                                &mut best,
+                            );
+                        }
+                    }
+                }
+                if right_open {
+                    if hi >= n {
+                        right_open = false;
+                    } else {
+                        let pb = &blobs[self.cand[self.by_x[hi] as usize] as usize];
+                        let dx2 = (pa.x - pb.x).powi(2);
+                        if dx2 > best[K - 1].0 {
+                            right_open = false;
+                        } else {
+                            offer(
+                                dx2 + (pa.y - pb.y).powi(2),
+                                self.cand[self.by_x[hi] as usize],
+                                &mut best,
+                            );
+                        }
+                        hi += 1;
+                    }
                 }
             }
             let mut ids = [u32::MAX; K];
