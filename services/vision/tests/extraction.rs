@@ -381,3 +381,51 @@ fn strong_tilt_where_a_diagonal_is_nearer_than_a_neighbour() {
         );
     }
 }
+
+#[test]
+fn a_6x6_grid_in_a_scene_full_of_blobs() {
+    // A cluttered photograph-like scene: 1500 dark specks and discs of all sizes around a
+    // printed 6 x 6 grid.
+    use rand::{Rng, SeedableRng, rngs::StdRng};
+    let target = TargetSpec {
+        rows: 6,
+        cols: 6,
+        spacing_m: 0.025,
+        dot_diameter_m: 0.0125,
+        polarity: Polarity::Dark,
+    };
+    let cam = camera(1280);
+    let mut r = renderer(cam, &target, 3.0, 1.2, 14);
+    let p = pose(0.9, 30.0, 200.0, -20.0, [0.05, 0.04]);
+    let mut img = r.render_to_vec(&p);
+    let t = truth(&p, &cam, &target);
+    let (x0, x1) = t.iter().fold((f64::MAX, f64::MIN), |(a, b), (q, _)| {
+        (a.min(q[0]), b.max(q[0]))
+    });
+    let (y0, y1) = t.iter().fold((f64::MAX, f64::MIN), |(a, b), (q, _)| {
+        (a.min(q[1]), b.max(q[1]))
+    });
+    let mut rng = StdRng::seed_from_u64(5);
+    let mut placed = 0;
+    while placed < 1500 {
+        let (cx, cy) = (
+            rng.random_range(20.0..1260.0),
+            rng.random_range(20.0..1004.0),
+        );
+        let rad: f64 = rng.random_range(1.5..9.0);
+        if cx > x0 - 70.0 && cx < x1 + 70.0 && cy > y0 - 70.0 && cy < y1 + 70.0 {
+            continue;
+        }
+        let level = rng.random_range(10..120u8);
+        for y in (cy - rad) as usize..=(cy + rad) as usize {
+            for x in (cx - rad) as usize..=(cx + rad) as usize {
+                if (x as f64 - cx).powi(2) + (y as f64 - cy).powi(2) <= rad * rad {
+                    img[y * 1280 + x] = level;
+                }
+            }
+        }
+        placed += 1;
+    }
+    let found = ordered(&img, &cam, &target).unwrap();
+    assert!(max_err(&found, &t, true) < 0.2);
+}
