@@ -115,6 +115,10 @@ fn analyse(a: &PoseArgs) -> anyhow::Result<(Result<PoseEstimate, Rejection>, f64
     };
     let mut tracker = Tracker::new(camera, target.clone(), &cfg);
     tracker.set_field_only(a.field_only);
+    // The RMS limit is set for 640 px wide frames; a photograph from a larger sensor with an
+    // ordinary calibration gets it scaled with its width.
+    let scale = (camera.width as f64 / 640.0).max(1.0);
+    tracker.set_max_rms_px(cfg.max_reprojection_rms_px * scale);
     // A first pass sizes the buffers; the timed pass is the steady-state cost.
     let _ = tracker.process(img);
     tracker.reset();
