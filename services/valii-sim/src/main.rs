@@ -55,6 +55,12 @@ struct Args {
     /// Consecutive misses that end ALTER.
     #[arg(long)]
     max_misses: Option<u32>,
+    /// Nominal path: a straight move of dx,dy,dz millimetres (world frame) once ALTER starts.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    move_mm: Vec<f64>,
+    /// Duration of the straight move, seconds.
+    #[arg(long)]
+    move_duration_s: Option<f64>,
     /// Do not model time on the wire.
     #[arg(long)]
     no_wire_model: bool,
@@ -123,6 +129,17 @@ fn settings(args: &Args) -> Result<(SystemConfig, SimSettings)> {
     }
     if let Some(m) = args.max_misses {
         p.max_consecutive_misses = m;
+    }
+    if !args.move_mm.is_empty() {
+        let m: [f64; 3] = args
+            .move_mm
+            .clone()
+            .try_into()
+            .map_err(|_| anyhow::anyhow!("--move-mm needs 3 numbers (dx,dy,dz)"))?;
+        sim.move_m = m.map(|v| v * 1e-3);
+    }
+    if let Some(d) = args.move_duration_s {
+        sim.move_duration_s = d;
     }
     if args.no_wire_model {
         sim.model_wire_time = false;

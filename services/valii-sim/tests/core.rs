@@ -2,7 +2,8 @@
 //! real time, no pty. Covers start-up, corrections applied, the 9600-baud budget, a slow host,
 //! ALTER ended by either side, the limit, and a link restart.
 
-use servo_config::SystemConfig;
+use servo_config::link::AlterProfile;
+use servo_config::simulator::SimulatorSection;
 use servo_link::alter;
 use servo_link::{Correction, Event, HostLink};
 use valii_sim::{AlterPhase, SimSettings, Valii};
@@ -21,11 +22,12 @@ struct Harness {
     buf: Vec<u8>,
 }
 
+/// The reconstructed profile and the default simulator (not the installation's configuration,
+/// which may choose another baud rate or limits).
 fn settings(edit: impl FnOnce(&mut SimSettings)) -> SimSettings {
-    let cfg = SystemConfig::embedded();
     let mut s = SimSettings {
-        profile: cfg.link.profile.clone(),
-        sim: cfg.simulator.clone(),
+        profile: AlterProfile::default(),
+        sim: SimulatorSection::default(),
         seed: 1,
     };
     edit(&mut s);
@@ -400,4 +402,31 @@ fn tool_frame_corrections_move_along_the_tool_axes() {
         (moved - tool_z * 0.005).norm() < 1e-9,
         "moved {moved:?}, tool z {tool_z:?}"
     );
+}
+
+#[test]
+fn nominal_straight_move_runs_while_alter_is_on() {
+    let mut h = Harness::new(settings(|s| {
+        s.sim.move_m = [0.0, 0.05, -0.02];
+        s.sim.move_duration_s = 1.0;
+    }));
+    let start = h.sim.arm().commanded().translation.vector;
+    let mut motion_seen = false;
+    h.run(300 * MS, MS, |_| Some(Correction::ZERO));
+    for e in &h.events {
+        if let Event::Request { status, .. } = e {
+            motion_seen |= status & alter::STATUS_MOTION != 0;
+        }
+    }
+    assert!(
+        motion_seen,
+        "requests carry the motion bit while the path moves"
+    );
+    h.run(1_500 * MS, MS, |_| Some(Correction::ZERO));
+    let moved = h.sim.arm().measured().translation.vector - start;
+    assert!(
+        (moved - nalgebra::Vector3::new(0.0, 0.05, -0.02)).norm() < 1e-6,
+        "moved {moved:?}"
+    );
+    assert!(h.sim.arm().accumulated().0.norm() < 1e-12);
 }

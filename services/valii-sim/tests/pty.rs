@@ -29,6 +29,13 @@ impl Sim {
         let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
         let mut child = Command::new(env!("CARGO_BIN_EXE_valii-sim"))
             .args(["--pty", "--no-ipc", "--no-rt"])
+            // The reconstructed line speed unless the test says otherwise (the installation's
+            // configuration may choose another).
+            .args(if extra.contains(&"--baud") {
+                &[][..]
+            } else {
+                &["--baud", "19200"][..]
+            })
             .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -65,8 +72,10 @@ impl Drop for Sim {
     }
 }
 
+/// The host's profile: the installation's, at the reconstructed 19200 baud.
 fn profile(edit: impl FnOnce(&mut AlterProfile)) -> AlterProfile {
     let mut p = SystemConfig::embedded().link.profile;
+    p.baud = 19200;
     edit(&mut p);
     p
 }

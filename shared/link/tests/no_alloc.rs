@@ -49,11 +49,11 @@ fn alter_cycles_do_not_allocate() {
     ctl.start(t, &mut ctl_tx).unwrap();
     let mut replies = 0u64;
     let cycle = |t: u64,
-                     tick: u16,
-                     host: &mut HostLink,
-                     ctl: &mut Ddcmp,
-                     ctl_tx: &mut TxBuf,
-                     replies: &mut u64| {
+                 tick: u16,
+                 host: &mut HostLink,
+                 ctl: &mut Ddcmp,
+                 ctl_tx: &mut TxBuf,
+                 replies: &mut u64| {
         if ctl.is_running() {
             let req = AltReq {
                 tick,

@@ -21,6 +21,9 @@ pub struct LinkArgs {
     /// one-command driver-vs-simulator soak. Its exit report is printed at the end.
     #[arg(long, conflicts_with = "port")]
     pub sim: bool,
+    /// Extra argument for the simulator started by `--sim` (repeat: `--sim-arg=--max-misses=1000`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub sim_arg: Vec<String>,
     /// Line speed (default: the profile's).
     #[arg(long)]
     pub baud: Option<u32>,
@@ -57,7 +60,12 @@ struct SimChild {
 }
 
 impl SimChild {
-    fn spawn(baud: u32, config: Option<&std::path::Path>, duration_s: Option<f64>) -> Result<Self> {
+    fn spawn(
+        baud: u32,
+        config: Option<&std::path::Path>,
+        duration_s: Option<f64>,
+        extra: &[String],
+    ) -> Result<Self> {
         use std::io::BufRead;
         let exe = std::env::current_exe()
             .ok()
@@ -73,6 +81,7 @@ impl SimChild {
         if let Some(d) = duration_s {
             cmd.args(["--duration-s", &(d + 10.0).to_string()]);
         }
+        cmd.args(extra);
         let mut child = cmd
             .spawn()
             .with_context(|| format!("starting {}", exe.display()))?;
@@ -105,7 +114,12 @@ pub fn run(a: LinkArgs) -> Result<ExitCode> {
     let cfg = SystemConfig::load(a.config.as_deref())?;
     let baud = a.baud.unwrap_or(cfg.link.profile.baud);
     let sim = if a.sim {
-        Some(SimChild::spawn(baud, a.config.as_deref(), a.duration_s)?)
+        Some(SimChild::spawn(
+            baud,
+            a.config.as_deref(),
+            a.duration_s,
+            &a.sim_arg,
+        )?)
     } else {
         None
     };
