@@ -14,7 +14,7 @@ use nalgebra::Vector3;
 use servo_config::link::{AlterFrame, AlterProfile, AlterStart, TimingMaster};
 use servo_config::simulator::SimulatorSection;
 use servo_link::alter::{self, AltData, AltReq, AppMsg};
-use servo_link::{Ddcmp, DdcmpConfig, FrameSink, LinkEvent, LinkState, Units};
+use servo_link::{Ddcmp, DdcmpConfig, LinkEvent, LinkState, Units};
 
 use crate::arm::{Arm, Limits, Refusal};
 use crate::kinematics::{self, IkError};
@@ -745,11 +745,5 @@ impl Writer<'_> {
             self.fixed(*x);
         }
         self.put("\r\n");
-    }
-}
-
-impl FrameSink for Valii {
-    fn send(&mut self, now: u64, frame: &[u8]) -> Result<(), servo_link::LinkError> {
-        self.tx.send(now, frame)
     }
 }

@@ -88,6 +88,9 @@ struct Args {
     /// Do not publish the robot state over iceoryx2.
     #[arg(long)]
     no_ipc: bool,
+    /// Fail when the robot-state service cannot be opened (default: a notice, and no publishing).
+    #[arg(long, conflicts_with = "no_ipc")]
+    require_ipc: bool,
     /// Do not ask for SCHED_FIFO, memory locking or pinning.
     #[arg(long)]
     no_rt: bool,
@@ -249,17 +252,30 @@ fn run() -> Result<()> {
         signal_hook::flag::register(sig, Arc::clone(&stop))?;
     }
 
+    // The robot state is for the synthetic camera: without iceoryx2 the link still works, so a
+    // failure here is a notice, not the end (`--require-ipc` makes it an error).
     let publisher = if args.no_ipc {
         None
     } else {
-        let node = servo_messages::ipc::node("valii-sim").map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let svc = servo_messages::ipc::robot_state(&node, &cfg.system.service_prefix)
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let publ = svc
-            .publisher_builder()
-            .create()
-            .map_err(|e| anyhow::anyhow!("cannot create robot-state publisher: {e:?}"))?;
-        Some((node, svc, publ))
+        let open = || -> Result<_> {
+            let node =
+                servo_messages::ipc::node("valii-sim").map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let svc = servo_messages::ipc::robot_state(&node, &cfg.system.service_prefix)
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let publ = svc
+                .publisher_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("cannot create robot-state publisher: {e:?}"))?;
+            Ok((node, svc, publ))
+        };
+        match open() {
+            Ok(p) => Some(p),
+            Err(e) if !args.require_ipc => {
+                eprintln!("valii-sim: notice: not publishing the robot state: {e:#}");
+                None
+            }
+            Err(e) => return Err(e),
+        }
     };
 
     let mut sim = Valii::new(&s).map_err(|e| anyhow::anyhow!("simulator.start_joints_deg: {e}"))?;
