@@ -42,15 +42,25 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
     #[test]
     fn recovers_every_valid_message(
-        items in proptest::collection::vec((msg(), proptest::collection::vec(any::<u8>(), 0..40)), 1..20),
+        items in proptest::collection::vec((msg(), proptest::collection::vec(any::<u8>(), 1..40), msg(), 0usize..100), 1..20),
         chunks in proptest::collection::vec(1usize..64, 1..50),
     ) {
-        // Garbage first, then the message; the garbage may hold SOH/ENQ bytes and partial headers.
+        // A cut-short message, garbage (which may hold SOH/ENQ bytes and partial headers), then
+        // the message.
         let mut wire = Vec::new();
-        for (m, garbage) in &items {
+        for (m, garbage, cut, cut_at) in &items {
+            // A message cut short (its tail lost): the decoder must not let it take the next
+            // message down. Garbage follows it: were the cut message followed directly by a good
+            // one, the good one's first byte could complete it (1 in 256 when only the last CRC
+            // byte is lost), which no receiver can tell from a real message.
+            let c = bytes_of(cut);
+            wire.extend_from_slice(&c[..(*cut_at).min(c.len() - 1)]);
             wire.extend_from_slice(garbage);
             wire.extend_from_slice(&bytes_of(m));
         }
+        // The line goes on carrying bytes after the last message (here idle zeros): a cut
+        // header waits for its COUNT bytes, finds its CRC bad and rescans.
+        wire.extend_from_slice(&[0u8; 600]);
         let mut d = Decoder::new();
         let mut got: Vec<Vec<u8>> = Vec::new();
         let mut rest = &wire[..];
@@ -70,7 +80,7 @@ proptest! {
             rest = &rest[n..];
         }
         // Every valid message is found, in order (garbage may, rarely, also form a valid one).
-        let want: Vec<Vec<u8>> = items.iter().map(|(m, _)| match m {
+        let want: Vec<Vec<u8>> = items.iter().map(|(m, ..)| match m {
             Msg::Data(n, p) => { let mut v = vec![0x81, *n]; v.extend_from_slice(p); v }
             Msg::Ack(r) => vec![0x05, *r],
         }).collect();
