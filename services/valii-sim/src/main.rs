@@ -82,9 +82,9 @@ struct Args {
     /// ALTER ticks at which the link is restarted (comma separated).
     #[arg(long, value_delimiter = ',')]
     restart_at: Vec<u32>,
-    /// Seed of the fault generator.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    /// Seed of the fault generator (default: `simulator.faults.seed`).
+    #[arg(long)]
+    seed: Option<u64>,
     /// Do not publish the robot state over iceoryx2.
     #[arg(long)]
     no_ipc: bool,
@@ -173,12 +173,13 @@ fn settings(args: &Args) -> Result<(SystemConfig, SimSettings)> {
     let text = check.to_toml();
     SystemConfig::from_toml_str(&text, "command line")
         .context("invalid setting on the command line")?;
+    let seed = args.seed.unwrap_or(sim.faults.seed);
     Ok((
         cfg,
         SimSettings {
             profile: p,
             sim,
-            seed: args.seed,
+            seed,
         },
     ))
 }

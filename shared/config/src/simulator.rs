@@ -9,7 +9,7 @@ use crate::{
 };
 
 /// Faults the simulator injects on the link.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FaultSection {
     /// Probability that a byte sent is corrupted (one bit flipped).
@@ -24,6 +24,22 @@ pub struct FaultSection {
     pub stall_ticks: u32,
     /// Ticks at which the link is restarted (a STRT sent in the middle of ALTER).
     pub restart_at_ticks: Vec<u32>,
+    /// Seed of the fault generator (the same seed gives the same faults).
+    pub seed: u64,
+}
+
+impl Default for FaultSection {
+    fn default() -> Self {
+        Self {
+            corrupt_byte_probability: 0.0,
+            drop_byte_probability: 0.0,
+            delay_ms: 0.0,
+            stall_at_ticks: Vec::new(),
+            stall_ticks: 0,
+            restart_at_ticks: Vec::new(),
+            seed: 1,
+        }
+    }
 }
 
 impl Validate for FaultSection {
