@@ -60,6 +60,11 @@ pub struct Tracker {
     estimator: Box<dyn PoseEstimator>,
     object: Vec<[f64; 2]>,
     pixels: Vec<[f64; 2]>,
+    /// Each dot's displacement over the last tracked frame (the windows' constant-velocity
+    /// prediction); zero after a full-frame search.
+    motion: Vec<[f64; 2]>,
+    /// This frame's dots while tracking, kept apart until every dot is found.
+    found: Vec<([f64; 2], f64)>,
     areas: Vec<f64>,
     normalized: Vec<[f64; 2]>,
     corrected: Vec<[f64; 2]>,
@@ -94,6 +99,8 @@ impl Tracker {
             max_rms_px: cfg.max_reprojection_rms_px,
             object,
             pixels: vec![[0.0; 2]; n],
+            motion: vec![[0.0; 2]; n],
+            found: vec![([0.0; 2], 0.0); n],
             areas: vec![0.0; n],
             normalized: vec![[0.0; 2]; n],
             corrected: vec![[0.0; 2]; n],
@@ -238,16 +245,24 @@ impl Tracker {
             .extract(img)
             .map_err(|found| Rejection::TooManyCandidates { found, limit })?;
         let order = self.grid.find(blobs, img.width(), img.height())?;
+        // The displacement from the previous frame's dots, when there were any, predicts the
+        // next frame's windows.
+        let moved = self.have_track;
         for (k, &b) in order.iter().enumerate() {
             let b = &blobs[b as usize];
+            self.motion[k] = if moved {
+                [b.x - self.pixels[k][0], b.y - self.pixels[k][1]]
+            } else {
+                [0.0, 0.0]
+            };
             self.pixels[k] = [b.x, b.y];
             self.areas[k] = b.area as f64;
         }
         Ok(())
     }
 
-    /// Tracking: each dot searched in a window around its previous position. False when a dot
-    /// is lost.
+    /// Tracking: each dot searched in a window around its position predicted at constant
+    /// velocity from the last two frames. False when a dot is lost.
     fn track(&mut self, img: &GrayImage<'_>) -> bool {
         let (rows, cols) = (self.target.rows as usize, self.target.cols as usize);
         for r in 0..rows {
@@ -265,17 +280,22 @@ impl Tracker {
                 }
                 let rad = (self.areas[k] / std::f64::consts::PI).sqrt();
                 let half = (0.5 * sp).min(1.6 * rad + 6.0).max(rad + 3.0);
+                let m = self.motion[k];
+                let (px, py) = (p[0] + m[0], p[1] + m[1]);
                 match self
                     .extractor
-                    .extract_window(img, p[0], p[1], half, self.areas[k])
+                    .extract_window(img, px, py, half, self.areas[k])
                 {
-                    Some(b) => {
-                        self.pixels[k] = [b.x, b.y];
-                        self.areas[k] = b.area as f64;
-                    }
+                    Some(b) => self.found[k] = ([b.x, b.y], b.area as f64),
                     None => return false,
                 }
             }
+        }
+        for k in 0..self.found.len() {
+            let (q, a) = self.found[k];
+            self.motion[k] = [q[0] - self.pixels[k][0], q[1] - self.pixels[k][1]];
+            self.pixels[k] = q;
+            self.areas[k] = a;
         }
         true
     }

@@ -118,3 +118,25 @@ fn field_only_mode_uses_every_other_line() {
         .unwrap_err();
     assert!(e.to_string().contains("640 x 480"), "{e}");
 }
+
+#[test]
+fn windows_follow_a_target_moving_faster_than_their_margin() {
+    // About 20 px per frame, more than a window allows around the last position (about
+    // 13 px here); the constant-velocity prediction keeps tracking it.
+    let target = TargetSpec::default();
+    let cam = camera(640);
+    let mut tracker = Tracker::new(cam, target.clone(), &VisionSection::default());
+    let mut r = renderer(cam, &target, 2.0, 0.8, 24);
+    for k in 0..10 {
+        let truth = pose(0.6, 15.0, 30.0, 0.0, [-0.08 + 0.015 * k as f64, 0.0]);
+        let img = r.render_to_vec(&truth);
+        let est = tracker
+            .process(GrayImage::packed(&img, 640, 480).unwrap())
+            .unwrap();
+        assert!(pose_error(&est.c_h_o, &truth).0 < 0.05, "frame {k}");
+        // Frame 1 has no velocity yet and falls back to the full frame.
+        if k >= 2 {
+            assert!(est.tracked, "frame {k}");
+        }
+    }
+}
