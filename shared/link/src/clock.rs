@@ -1,14 +1,6 @@
-//! CLOCK_MONOTONIC in nanoseconds: the time base of every timestamp on the link.
+//! CLOCK_MONOTONIC in nanoseconds: the time base of every timestamp on the link, the same one
+//! every process uses (`servo_rt::monotonic_ns`, re-exported so link users need no other crate).
 //!
 //! Safe in the control loop: one vDSO call, no allocation, never panics.
 
-/// Nanoseconds of CLOCK_MONOTONIC.
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+pub use servo_rt::monotonic_ns;
