@@ -49,6 +49,9 @@ enum Command {
     Design(cmd::design::DesignCmd),
     /// Simulate a controller on a scenario: design model or multi-rate six-coordinate model.
     Simulate(cmd::simulate::SimulateArgs),
+    /// Performance measurements: frame transport (iceoryx2 against a Unix socket).
+    #[command(subcommand)]
+    Bench(cmd::bench::BenchCmd),
 }
 
 fn main() -> ExitCode {
@@ -67,6 +70,7 @@ fn main() -> ExitCode {
         Command::Pose(a) => cmd::pose::run(a),
         Command::Design(c) => cmd::design::run(c),
         Command::Simulate(a) => cmd::simulate::run(a),
+        Command::Bench(c) => cmd::bench::run(c),
     };
     match result {
         Ok(code) => code,

@@ -1,5 +1,6 @@
 //! One module per subcommand of `servo`.
 
+pub mod bench;
 pub mod calib;
 pub mod config;
 pub mod demo;
