@@ -11,7 +11,7 @@
 //! Runs in the simulator's tick: no allocation after [`Valii::new`], no blocking, no panic.
 
 use nalgebra::Vector3;
-use servo_config::link::{AlterFrame, AlterProfile, AlterStart, TimingMaster};
+use servo_config::link::{AlterFrame, AlterProfile, AlterStart, MissPolicy, TimingMaster};
 use servo_config::simulator::SimulatorSection;
 use servo_link::alter::{self, AltData, AltReq, AppMsg};
 use servo_link::{Ddcmp, DdcmpConfig, LinkEvent, LinkState, Units};
@@ -491,6 +491,16 @@ impl Valii {
     }
 
     fn miss(&mut self, t: u64) {
+        if self.profile.miss_policy == MissPolicy::Zero && !self.profile.cumulative {
+            // Back to the nominal path: a zero correction replaces the last one.
+            let _ = self.arm.apply(
+                Vector3::zeros(),
+                Vector3::zeros(),
+                false,
+                self.profile.frame,
+                &self.limits,
+            );
+        }
         self.counters.missed += 1;
         self.misses = self.misses.saturating_add(1);
         self.status_next |= alter::STATUS_PREV_MISSED;

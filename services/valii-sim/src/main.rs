@@ -14,7 +14,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use hdrhistogram::Histogram;
 use servo_config::SystemConfig;
-use servo_config::link::{AlterFrame, AlterStart, TimingMaster};
+use servo_config::link::{AlterFrame, AlterStart, MissPolicy, TimingMaster};
 use servo_link::monotonic_ns;
 use valii_sim::{SimSettings, Valii};
 
@@ -52,6 +52,9 @@ struct Args {
     /// Deadline margin, milliseconds.
     #[arg(long)]
     margin_ms: Option<f64>,
+    /// What a missed cycle does: hold or zero.
+    #[arg(long, value_parser = ["hold", "zero"])]
+    miss_policy: Option<String>,
     /// Consecutive misses that end ALTER.
     #[arg(long)]
     max_misses: Option<u32>,
@@ -129,6 +132,13 @@ fn settings(args: &Args) -> Result<(SystemConfig, SimSettings)> {
     }
     if let Some(m) = args.margin_ms {
         p.deadline_margin_ms = m;
+    }
+    if let Some(m) = &args.miss_policy {
+        p.miss_policy = if m == "zero" {
+            MissPolicy::Zero
+        } else {
+            MissPolicy::Hold
+        };
     }
     if let Some(m) = args.max_misses {
         p.max_consecutive_misses = m;

@@ -430,3 +430,26 @@ fn nominal_straight_move_runs_while_alter_is_on() {
     );
     assert!(h.sim.arm().accumulated().0.norm() < 1e-12);
 }
+
+#[test]
+fn miss_policy_hold_keeps_and_zero_drops_a_non_cumulative_correction() {
+    for (policy, want_mm) in [
+        (servo_config::link::MissPolicy::Hold, 1.0),
+        (servo_config::link::MissPolicy::Zero, 0.0),
+    ] {
+        let mut h = Harness::new(settings(|s| {
+            s.profile.cumulative = false;
+            s.profile.miss_policy = policy;
+        }));
+        let x0 = h.sim.arm().commanded().translation.vector.x;
+        let mut n = 0;
+        // Ten replies of 1 mm, then one missing reply, then none until the check.
+        h.run(600 * MS, MS, |_| {
+            n += 1;
+            (n <= 10).then(|| Correction::from_mm_deg([1.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        });
+        // ALTER has ended after the misses; the arm stopped where the policy left it.
+        let acc = (h.sim.arm().commanded().translation.vector.x - x0) * 1000.0;
+        assert!((acc - want_mm).abs() < 1e-9, "{policy:?}: {acc} mm");
+    }
+}

@@ -39,6 +39,18 @@ pub enum AlterFrame {
     Tool,
 }
 
+/// What the controller does in a cycle whose reply is late or missing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MissPolicy {
+    /// No new increment: cumulative keeps its total, non-cumulative keeps the last correction
+    /// (reconstructed default: no snap back).
+    Hold,
+    /// Non-cumulative corrections fall back to zero (the arm returns to the nominal path);
+    /// cumulative ones keep their total, as with `hold`.
+    Zero,
+}
+
 /// The ALTER protocol profile. Reconstructed: every default here.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -53,6 +65,8 @@ pub struct AlterProfile {
     pub deadline_margin_ms: f64,
     /// Consecutive missed replies that end ALTER (reconstructed: 3).
     pub max_consecutive_misses: u32,
+    /// What a missed cycle does to the correction (reconstructed: hold).
+    pub miss_policy: MissPolicy,
     /// Translation unit of ALT_DATA, millimetres per count (reconstructed: 0.01).
     pub translation_unit_mm: f64,
     /// Rotation unit of ALT_DATA, degrees per count (reconstructed: 0.01).
@@ -89,6 +103,7 @@ impl Default for AlterProfile {
             tick_ms: 28.0,
             deadline_margin_ms: 2.0,
             max_consecutive_misses: 3,
+            miss_policy: MissPolicy::Hold,
             translation_unit_mm: 0.01,
             rotation_unit_deg: 0.01,
             max_step_mm: 2.0,
