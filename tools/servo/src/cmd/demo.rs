@@ -329,8 +329,7 @@ fn run_system(
         }
         if last_line.elapsed() >= Duration::from_secs(1) {
             last_line = Instant::now();
-            let missed = read_missed(&out);
-            println!("{}", monitor.progress(t, missed));
+            println!("{}", monitor.progress(t));
             let status = serde_json::json!({
                 "t_s": t, "tick": monitor.seen.last_tick, "pose_samples": monitor.seen.pose_samples,
                 "processes": [
@@ -369,13 +368,6 @@ fn run_system(
         elapsed,
         control_exit.or(sim_exit),
     )
-}
-
-fn read_missed(out: &Path) -> u64 {
-    // The control process writes its summary only at the end; during the run the simulator's
-    // verdict arrives in the status bits, counted in telemetry-less form here as 0.
-    let _ = out;
-    0
 }
 
 #[allow(clippy::too_many_arguments)]

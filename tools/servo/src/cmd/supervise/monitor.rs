@@ -35,6 +35,8 @@ pub struct Observed {
     pub recent_reply_ns: Vec<u64>,
     pub recent_poses: u64,
     pub holding_ticks: u64,
+    /// Requests whose status said the previous reply was late or missing.
+    pub missed_replies: u64,
     /// Ground-truth rows: t, true C_H_O (t, r), the gripper pose rendered from (t, r).
     pub truth_rows: Vec<[f64; 13]>,
 }
@@ -113,6 +115,9 @@ impl Monitor {
             if s.flags & telemetry_flags::HOLDING != 0 {
                 self.seen.holding_ticks += 1;
             }
+            if s.flags & telemetry_flags::LATE != 0 {
+                self.seen.missed_replies += 1;
+            }
         }
         while let Ok(Some(s)) = self.poses.receive() {
             self.seen.pose_samples += 1;
@@ -153,7 +158,8 @@ impl Monitor {
     }
 
     /// The progress line of the last second, and resets the per-second figures.
-    pub fn progress(&mut self, t_s: f64, missed: u64) -> String {
+    pub fn progress(&mut self, t_s: f64) -> String {
+        let missed = self.seen.missed_replies;
         let mut r = std::mem::take(&mut self.seen.recent_reply_ns);
         r.sort_unstable();
         let p99 = if r.is_empty() {
