@@ -268,7 +268,7 @@ mod tests {
             .unwrap()
             .try_clone()
             .unwrap();
-        assert!(imgcodecs::imwrite(&dir.join("i.png"), &m, &Vector::new()).unwrap());
+        assert!(imgcodecs::imwrite(dir.join("i.png"), &m, &Vector::new()).unwrap());
         cam.write_yaml(&dir.join("c.yaml")).unwrap();
         std::fs::write(
             dir.join("t.toml"),
