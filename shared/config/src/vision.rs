@@ -49,8 +49,27 @@ impl Default for VisionSection {
 
 impl Validate for VisionSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        range_i64(issues, &format!("{key}.heuring_murray_iterations"), self.heuring_murray_iterations as i64, 1, 100);
-        range_f64(issues, &format!("{key}.max_reprojection_rms_px"), self.max_reprojection_rms_px, 0.01, 100.0, "pixels");
-        range_i64(issues, &format!("{key}.min_contrast"), self.min_contrast as i64, 4, 250);
+        range_i64(
+            issues,
+            &format!("{key}.heuring_murray_iterations"),
+            self.heuring_murray_iterations as i64,
+            1,
+            100,
+        );
+        range_f64(
+            issues,
+            &format!("{key}.max_reprojection_rms_px"),
+            self.max_reprojection_rms_px,
+            0.01,
+            100.0,
+            "pixels",
+        );
+        range_i64(
+            issues,
+            &format!("{key}.min_contrast"),
+            self.min_contrast as i64,
+            4,
+            250,
+        );
     }
 }
