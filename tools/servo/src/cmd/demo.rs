@@ -30,7 +30,7 @@ use super::supervise::{
 #[derive(Debug, Args)]
 pub struct DemoArgs {
     /// Length of the run, seconds (the scenario's own length by default).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Folder for report.json, the .hlog files, telemetry.csv and the plots.
     #[arg(long, default_value = "out/demo")]
