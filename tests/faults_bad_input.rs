@@ -1,0 +1,143 @@
+//! Bad configuration files and bad command-line values: every one is refused before anything
+//! starts, with a non-zero exit code and an error that names the file, the key or the flag
+//! (and the line where the TOML parser knows it). No panic, no backtrace.
+
+use std::{path::Path, process::Command, time::Duration};
+
+use servo_integration::{binary, config_file, run_with_timeout};
+
+/// Runs `bin args`, expects failure; returns stderr.
+fn refused(bin: &str, args: &[&str]) -> String {
+    let o = run_with_timeout(
+        Command::new(binary(bin)).args(args),
+        Duration::from_secs(30),
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(
+        !o.status.success(),
+        "{bin} {args:?} was accepted:\n{stderr}"
+    );
+    assert!(
+        !stderr.contains("panicked") && !stderr.contains("RUST_BACKTRACE"),
+        "{bin} {args:?} panicked:\n{stderr}"
+    );
+    stderr
+}
+
+fn demo_with(cfg: &Path, out: &Path) -> String {
+    refused(
+        "servo",
+        &[
+            "demo",
+            "--duration",
+            "5",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    )
+}
+
+/// A bad configuration: its name, the edit that breaks it, what the error must say.
+type Case = (&'static str, fn(String) -> String, &'static [&'static str]);
+
+#[test]
+fn bad_configuration_files_name_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cases: [Case; 5] = [
+        (
+            "negative-timeout",
+            |t| t.replacen("pose_timeout_s = 0.3", "pose_timeout_s = -1.0", 1),
+            &["safety.pose_timeout_s", "-1"],
+        ),
+        (
+            "wrong-type",
+            |t| t.replacen("baud = 38400", "baud = \"fast\"", 1),
+            &["link.profile.baud", "string"],
+        ),
+        (
+            "unknown-key",
+            |t| t + "\n[simulator.faults]\ncorrupt_byte_probabilty = 0.1\n",
+            &["simulator.faults.corrupt_byte_probabilty", "unknown field"],
+        ),
+        (
+            "probability-above-one",
+            |t| t + "\n[simulator.faults]\ndrop_byte_probability = 1.5\n",
+            &["simulator.faults.drop_byte_probability", "1.5"],
+        ),
+        (
+            "broken-toml",
+            |t| t.replacen("[safety]", "[safety", 1),
+            &["expected `]`"],
+        ),
+    ];
+    for (tag, edit, needles) in cases {
+        let path = dir.path().join(format!("{tag}.toml"));
+        // config_file validates what it writes, so the bad edit is applied to its output.
+        let good = config_file(dir.path(), "base", |t| t);
+        let text = edit(std::fs::read_to_string(&good).unwrap());
+        std::fs::write(&path, text).unwrap();
+        let err = demo_with(&path, &out);
+        assert!(
+            err.contains(&format!("{tag}.toml")),
+            "{tag}: the error does not name the file:\n{err}"
+        );
+        for n in needles {
+            assert!(
+                err.contains(n),
+                "{tag}: the error does not say {n:?}:\n{err}"
+            );
+        }
+        assert!(
+            !out.join("run").exists(),
+            "{tag}: something was started before the configuration was checked"
+        );
+    }
+    let err = demo_with(&dir.path().join("missing.toml"), &out);
+    assert!(
+        err.contains("missing.toml") && err.contains("cannot read"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_command_line_values_name_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_file(dir.path(), "cli", |t| t);
+    let cfg = cfg.to_str().unwrap();
+    let out = dir.path().join("out");
+    let out = out.to_str().unwrap();
+    for (args, flag) in [
+        (vec!["demo", "--duration", "abc"], "--duration"),
+        (
+            vec!["demo", "--duration=-5", "--config", cfg, "--out", out],
+            "--duration",
+        ),
+        (
+            vec!["demo", "--duration", "NaN", "--config", cfg, "--out", out],
+            "--duration",
+        ),
+        (
+            vec!["demo", "--duration", "0", "--config", cfg, "--out", out],
+            "--duration",
+        ),
+        (vec!["demo", "--kill-vision", "many"], "--kill-vision"),
+        (vec!["demo", "--no-such-flag"], "--no-such-flag"),
+    ] {
+        let err = refused("servo", &args);
+        assert!(
+            err.contains(flag),
+            "{args:?}: the error does not name {flag}:\n{err}"
+        );
+    }
+    // The simulator's fault flags are checked like the file's keys.
+    let err = refused("valii-sim", &["--pty", "--corrupt", "2.0", "--config", cfg]);
+    assert!(
+        err.contains("corrupt_byte_probability") && err.contains("command line"),
+        "{err}"
+    );
+    let err = refused("valii-sim", &["--pty", "--drop", "often"]);
+    assert!(err.contains("--drop"), "{err}");
+}

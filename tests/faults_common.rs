@@ -1,0 +1,206 @@
+//! Shared by the fault-injection tests (included with `#[path]`, not a test of its own): a
+//! running `servo demo` that is stopped cleanly when the test ends (even when it fails), the
+//! supervisor's `status.json`, and readers for `telemetry.csv` and the simulator's end-of-run
+//! counters.
+#![allow(dead_code)]
+
+use std::{
+    path::{Path, PathBuf},
+    process::{Child, Command, Output, Stdio},
+    time::Duration,
+};
+
+use servo_integration::{binary, wait_for};
+
+/// A `servo demo` running in the background. Dropping it sends SIGCONT to anything the test
+/// stopped and SIGTERM to the supervisor (which ends ALTER and stops its processes).
+#[derive(Debug)]
+pub struct RunningDemo {
+    child: Option<Child>,
+    pub out: PathBuf,
+    pub status: PathBuf,
+    /// Pids the test sent SIGSTOP to.
+    pub stopped: Vec<i32>,
+}
+
+impl RunningDemo {
+    /// Starts `servo demo --duration seconds` on `cfg` (made by `servo_integration::config_file` with `tag`).
+    pub fn start(cfg: &Path, tag: &str, seconds: &str, out: &Path) -> Self {
+        let prefix = format!("t{}-{tag}", std::process::id());
+        let status = std::env::temp_dir()
+            .join("servo")
+            .join(&prefix)
+            .join("status.json");
+        let child = Command::new(binary("servo"))
+            .args(["demo", "--duration", seconds, "--config"])
+            .arg(cfg)
+            .arg("--out")
+            .arg(out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn servo demo");
+        Self {
+            child: Some(child),
+            out: out.to_path_buf(),
+            status,
+            stopped: Vec::new(),
+        }
+    }
+
+    /// The supervisor's status once `cond` holds for it, within `limit`.
+    pub fn status_when(
+        &self,
+        limit: Duration,
+        mut cond: impl FnMut(&serde_json::Value) -> bool,
+    ) -> Option<serde_json::Value> {
+        let mut found = None;
+        wait_for(limit, || {
+            let Ok(text) = std::fs::read_to_string(&self.status) else {
+                return false;
+            };
+            let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+                return false;
+            };
+            if cond(&v) {
+                found = Some(v);
+                true
+            } else {
+                false
+            }
+        });
+        found
+    }
+
+    /// The pid of process `name` in a status.
+    pub fn pid_of(status: &serde_json::Value, name: &str) -> Option<i32> {
+        status["processes"]
+            .as_array()?
+            .iter()
+            .find(|p| p["name"] == name)?["pid"]
+            .as_u64()
+            .map(|p| p as i32)
+    }
+
+    /// Sends `sig` to `pid` (a process of this demo).
+    pub fn signal(&mut self, pid: i32, sig: i32) {
+        if sig == libc::SIGSTOP {
+            self.stopped.push(pid);
+        }
+        if sig == libc::SIGCONT {
+            self.stopped.retain(|&p| p != pid);
+        }
+        // SAFETY: kill(2) on a process this test's demo started.
+        unsafe { libc::kill(pid, sig) };
+    }
+
+    /// Waits for the demo to end on its own, up to `limit`.
+    pub fn wait(mut self, limit: Duration) -> Output {
+        let child = self.child.take().expect("not waited yet");
+        let pid = child.id() as i32;
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(child.wait_with_output());
+        });
+        match rx.recv_timeout(limit) {
+            Ok(o) => o.expect("wait for servo demo"),
+            Err(_) => {
+                // SAFETY: kill(2) on our own child.
+                unsafe { libc::kill(pid, libc::SIGTERM) };
+                panic!("servo demo did not finish within {limit:?}");
+            }
+        }
+    }
+}
+
+impl Drop for RunningDemo {
+    fn drop(&mut self) {
+        for &p in &self.stopped {
+            // SAFETY: kill(2) on a process this test stopped.
+            unsafe { libc::kill(p, libc::SIGCONT) };
+        }
+        if let Some(mut c) = self.child.take() {
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+            let _ = c.wait();
+        }
+    }
+}
+
+/// `telemetry.csv`: the header's column names and the rows, parsed as numbers.
+#[derive(Debug)]
+pub struct Telemetry {
+    pub columns: Vec<String>,
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Telemetry {
+    pub fn read(path: &Path) -> Self {
+        let text = std::fs::read_to_string(path).expect("telemetry.csv");
+        let mut lines = text.lines();
+        let columns: Vec<String> = lines
+            .next()
+            .expect("telemetry.csv has a header")
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let rows = lines
+            .enumerate()
+            .map(|(i, l)| {
+                l.split(',')
+                    .map(|v| {
+                        v.parse::<f64>().unwrap_or_else(|_| {
+                            panic!("telemetry.csv line {}: {v:?} is not a number", i + 2)
+                        })
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect::<Vec<_>>();
+        for (i, r) in rows.iter().enumerate() {
+            assert_eq!(r.len(), columns.len(), "telemetry.csv line {}", i + 2);
+        }
+        Self { columns, rows }
+    }
+
+    pub fn col(&self, name: &str) -> usize {
+        self.columns
+            .iter()
+            .position(|c| c == name)
+            .unwrap_or_else(|| panic!("telemetry.csv has no column {name}"))
+    }
+}
+
+/// The simulator's end-of-run counters: `name value` pairs of its `alter:` and `link:` lines.
+pub fn sim_counters(log: &Path) -> std::collections::HashMap<String, u64> {
+    let text = std::fs::read_to_string(log).expect("valii-sim.log");
+    let mut m = std::collections::HashMap::new();
+    for line in text.lines() {
+        let Some((section, rest)) = line.split_once(": ") else {
+            continue;
+        };
+        if section != "alter" && section != "link" {
+            continue;
+        }
+        let words: Vec<&str> = rest.split_whitespace().collect();
+        for pair in words.chunks(2) {
+            if let [k, v] = pair
+                && let Ok(v) = v.parse::<u64>()
+            {
+                m.insert(format!("{section}.{k}"), v);
+            }
+        }
+    }
+    m
+}
+
+/// No log of the run shows a panic.
+pub fn no_panic_in_logs(out: &Path) {
+    for name in ["control", "vision", "camera", "valii-sim"] {
+        let p = out.join(format!("{name}.log"));
+        let text = std::fs::read_to_string(&p).unwrap_or_default();
+        assert!(
+            !text.contains("panicked"),
+            "{name}.log shows a panic:\n{text}"
+        );
+    }
+}

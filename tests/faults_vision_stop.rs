@@ -1,0 +1,102 @@
+//! The vision process frozen (SIGSTOP) for longer than `safety.pose_timeout_s` and then
+//! resumed (SIGCONT), during `servo demo`.
+//!
+//! Pass rule: the control process never misses a reply; once poses stop it holds (telemetry
+//! flag HOLDING) within the timeout plus a few ticks; after SIGCONT fresh poses are used again
+//! within a second; no correction ever exceeds the per-tick limit (no jump on resuming).
+
+#[path = "faults_common.rs"]
+mod faults_common;
+
+use std::time::Duration;
+
+use faults_common::{RunningDemo, Telemetry, no_panic_in_logs};
+use servo_integration::{ONE_AT_A_TIME, config_file, report};
+use servo_messages_flags::{HOLDING, NEW_POSE};
+
+/// `servo_messages::telemetry_flags`, as the CSV stores them.
+mod servo_messages_flags {
+    pub const NEW_POSE: u32 = 1;
+    pub const HOLDING: u32 = 2;
+}
+
+#[test]
+fn vision_stopped_past_the_pose_timeout_holds_then_resumes() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let tag = "vision-stop";
+    let cfg = config_file(dir.path(), tag, |t| t);
+    let timeout_s = 0.3; // safety.pose_timeout_s of the embedded configuration
+    let out = dir.path().join("out");
+    let mut demo = RunningDemo::start(&cfg, tag, "16", &out);
+
+    // Running and servoing: past the desired step at 2 s.
+    let s = demo
+        .status_when(Duration::from_secs(60), |v| {
+            v["tick"].as_u64().unwrap_or(0) >= 120
+                && RunningDemo::pid_of(v, "vision").is_some()
+                && v["pose_samples"].as_u64().unwrap_or(0) > 100
+        })
+        .expect("the system did not start servoing within 60 s");
+    let vision = RunningDemo::pid_of(&s, "vision").unwrap();
+    demo.signal(vision, libc::SIGSTOP);
+    let stopped_at = s["tick"].as_u64().unwrap();
+    // Frozen for at least 1.1 s of ALTER ticks (about four pose timeouts).
+    let ticks = (1.1 / 0.028) as u64;
+    let s = demo
+        .status_when(Duration::from_secs(30), |v| {
+            v["tick"].as_u64().unwrap_or(0) >= stopped_at + ticks + 36
+        })
+        .expect("ALTER ticks stopped while vision was frozen");
+    demo.signal(vision, libc::SIGCONT);
+    let resumed_at = s["tick"].as_u64().unwrap();
+    let o = demo.wait(Duration::from_secs(90));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "servo demo failed:\n{stderr}");
+    no_panic_in_logs(&out);
+
+    let r = report(&out);
+    assert_eq!(r["missed_replies"].as_u64(), Some(0), "missed replies: {r}");
+    assert_eq!(r["reply_failures"].as_u64(), Some(0), "{r}");
+    assert!(
+        r["max_step_mm"].as_f64().unwrap() <= r["step_limit_mm"].as_f64().unwrap() + 1e-6
+            && r["max_step_deg"].as_f64().unwrap() <= r["step_limit_deg"].as_f64().unwrap() + 1e-6,
+        "a correction above the per-tick limit: {r}"
+    );
+
+    let tel = Telemetry::read(&out.join("telemetry.csv"));
+    let (tick, flags) = (tel.col("tick"), tel.col("flags"));
+    let rows: Vec<(u64, u32)> = tel
+        .rows
+        .iter()
+        .map(|r| (r[tick] as u64, r[flags] as u32))
+        .collect();
+    // The status tick is the supervisor's latest sight (up to a second old): search from the
+    // stop onwards for the first HOLDING tick.
+    let first_hold = rows
+        .iter()
+        .find(|(t, f)| *t >= stopped_at && f & HOLDING != 0)
+        .map(|(t, _)| *t)
+        .expect("control never held while vision was stopped");
+    let held: usize = rows
+        .iter()
+        .filter(|(t, f)| *t >= first_hold && *t <= resumed_at && f & HOLDING != 0)
+        .count();
+    assert!(
+        held as f64 >= (1.1 - timeout_s - 0.3) / 0.028,
+        "only {held} HOLDING ticks while vision was frozen for 1.1 s"
+    );
+    // Fresh poses again soon after SIGCONT (the status tick may lag the SIGCONT by up to 1 s).
+    let back = rows
+        .iter()
+        .find(|(t, f)| *t > first_hold && f & NEW_POSE != 0 && f & HOLDING == 0)
+        .map(|(t, _)| *t)
+        .expect("poses never came back after SIGCONT");
+    let back_s = back.saturating_sub(resumed_at) as f64 * 0.028;
+    assert!(back_s < 1.0, "poses back {back_s:.2} s after SIGCONT");
+    eprintln!(
+        "held from tick {first_hold} ({} ticks after SIGSTOP at ~{stopped_at}), {held} HOLDING ticks, \
+         poses back at tick {back} (SIGCONT at ~{resumed_at})",
+        first_hold.saturating_sub(stopped_at)
+    );
+}
