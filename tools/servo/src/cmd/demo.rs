@@ -430,6 +430,8 @@ fn report(
         "latency_us": {
             "reply": lat("reply"), "tick_jitter": lat("tick_jitter"), "pose_age": lat("pose_age"),
             "vision": lat("vision"), "frame_transport": lat("frame_transport"),
+            "camera_readout": super::supervise::monitor::percentiles_us(&m.seen.camera_ns),
+            "vision_processing": super::supervise::monitor::percentiles_us(&m.seen.vision_processing_ns),
         },
         "tracking": {
             "rms_mm": rms_mm, "max_mm": max_mm, "rms_deg": rms_deg, "max_deg": max_deg, "samples": n,

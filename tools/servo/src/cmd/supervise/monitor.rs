@@ -37,6 +37,10 @@ pub struct Observed {
     pub holding_ticks: u64,
     /// Requests whose status said the previous reply was late or missing.
     pub missed_replies: u64,
+    /// Per pose sample: capture to frame published (the camera's render or readout), ns.
+    pub camera_ns: Vec<u64>,
+    /// Per pose sample: frame received by vision to pose published (extraction and pose), ns.
+    pub vision_processing_ns: Vec<u64>,
     /// Ground-truth rows: t, true C_H_O (t, r), the gripper pose rendered from (t, r).
     pub truth_rows: Vec<[f64; 13]>,
 }
@@ -121,6 +125,12 @@ impl Monitor {
         }
         while let Ok(Some(s)) = self.poses.receive() {
             self.seen.pose_samples += 1;
+            self.seen
+                .camera_ns
+                .push(s.frame_publish_ns.saturating_sub(s.capture_ns));
+            self.seen
+                .vision_processing_ns
+                .push(s.publish_ns.saturating_sub(s.frame_receive_ns));
             if s.is_ok() {
                 self.seen.recent_poses += 1;
                 let t = self.t(s.capture_ns);
@@ -178,6 +188,17 @@ impl Monitor {
             self.seen.last_tick, err.mm, err.deg
         )
     }
+}
+
+/// p50, p99 and max of nanosecond samples, in microseconds.
+pub fn percentiles_us(v: &[u64]) -> serde_json::Value {
+    if v.is_empty() {
+        return serde_json::Value::Null;
+    }
+    let mut s = v.to_vec();
+    s.sort_unstable();
+    let q = |p: f64| s[((s.len() as f64 * p).ceil() as usize).clamp(1, s.len()) - 1] as f64 * 1e-3;
+    serde_json::json!({"p50": q(0.5), "p99": q(0.99), "max": q(1.0), "count": s.len()})
 }
 
 /// RMS and max of the error samples from `from_s` on.
