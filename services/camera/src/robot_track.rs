@@ -29,10 +29,8 @@ pub struct RobotTrack {
 
 impl RobotTrack {
     pub fn push(&mut self, s: RobotStateV1) {
-        if let Some(l) = self.last {
-            if s.time_ns <= l.time_ns {
-                return;
-            }
+        if self.last.is_some_and(|l| s.time_ns <= l.time_ns) {
+            return;
         }
         self.last = Some(s);
     }

@@ -61,7 +61,9 @@ impl Validate for SafetySection {
             positive_f64(issues, &format!("{key}.{name}"), v, unit);
         }
         for i in 0..3 {
-            if !(self.workspace_min_m[i] < self.workspace_max_m[i]) {
+            if self.workspace_min_m[i].partial_cmp(&self.workspace_max_m[i])
+                != Some(std::cmp::Ordering::Less)
+            {
                 issues.push(Issue::new(
                     format!("{key}.workspace_max_m[{i}]"),
                     format!(

@@ -12,7 +12,10 @@ pub fn mapping_of<T>(ptr: *const T) -> Option<String> {
         let mut fields = line.split_whitespace();
         let range = fields.next()?;
         let (lo, hi) = range.split_once('-')?;
-        let (lo, hi) = (usize::from_str_radix(lo, 16).ok()?, usize::from_str_radix(hi, 16).ok()?);
+        let (lo, hi) = (
+            usize::from_str_radix(lo, 16).ok()?,
+            usize::from_str_radix(hi, 16).ok()?,
+        );
         if addr < lo || addr >= hi {
             return None;
         }
@@ -25,7 +28,7 @@ pub fn mapping_of<T>(ptr: *const T) -> Option<String> {
 mod tests {
     #[test]
     fn heap_memory_is_not_a_file_mapping() {
-        let v = vec![0u8; 64];
+        let v = Box::new([0u8; 64]);
         assert!(mapping_of_is_not_shm(v.as_ptr()));
     }
 

@@ -280,12 +280,10 @@ fn run_system(
             control_exit = Some(e);
             break;
         }
-        if let Some(s) = sim.as_mut() {
-            if let Some(e) = s.poll_exit() {
-                eprintln!("servo: THE SIMULATED VAL II EXITED ({e}); stopping.");
-                sim_exit = Some(e);
-                break;
-            }
+        if let Some(e) = sim.as_mut().and_then(Proc::poll_exit) {
+            eprintln!("servo: THE SIMULATED VAL II EXITED ({e}); stopping.");
+            sim_exit = Some(e);
+            break;
         }
         for p in [&mut camera, &mut vision] {
             if let Some(e) = p.poll_exit() {
@@ -479,10 +477,11 @@ fn report(
         "vision",
         "frame_transport",
     ] {
-        if let Ok(l) = servo_latency::read_log(&out.join(format!("{name}.hlog"))) {
-            if let Some(h) = l.total(None) {
-                logs.push((name.to_string(), h));
-            }
+        if let Some(h) = servo_latency::read_log(&out.join(format!("{name}.hlog")))
+            .ok()
+            .and_then(|l| l.total(None))
+        {
+            logs.push((name.to_string(), h));
         }
     }
     if let Err(e) = plots::latency(&out.join("latency.png"), &logs) {
