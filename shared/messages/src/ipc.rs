@@ -47,7 +47,11 @@ pub struct IpcError {
 
 impl IpcError {
     pub fn new(service: &str, what: &'static str, e: impl Debug) -> Self {
-        Self { service: service.to_string(), what, message: format!("{e:?}") }
+        Self {
+            service: service.to_string(),
+            what,
+            message: format!("{e:?}"),
+        }
     }
 }
 
@@ -64,7 +68,8 @@ fn name(full: &str) -> Result<ServiceName, IpcError> {
 pub fn node(process_name: &str) -> Result<Node<ipc::Service>, IpcError> {
     // iceoryx2 warns on every start that no config file exists; we configure in code.
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
-    let n = NodeName::new(process_name).map_err(|e| IpcError::new(process_name, "invalid node name", e))?;
+    let n = NodeName::new(process_name)
+        .map_err(|e| IpcError::new(process_name, "invalid node name", e))?;
     NodeBuilder::new()
         .name(&n)
         // Signals are the processes' own business (they flush logs on SIGTERM).
@@ -165,7 +170,11 @@ pub fn events(
 }
 
 /// A notifier on the event service paired with `leaf`.
-pub fn notifier(node: &Node<ipc::Service>, prefix: &str, leaf: &str) -> Result<Notifier<ipc::Service>, IpcError> {
+pub fn notifier(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+    leaf: &str,
+) -> Result<Notifier<ipc::Service>, IpcError> {
     events(node, prefix, leaf)?
         .notifier_builder()
         .create()
@@ -175,7 +184,10 @@ pub fn notifier(node: &Node<ipc::Service>, prefix: &str, leaf: &str) -> Result<N
 /// Waits up to `timeout` for a notification on `listener`; true when one came. A signal that
 /// interrupts the wait (SIGTERM, SIGCHLD) is not an error: it returns false so that the caller
 /// can look at its stop flag.
-pub fn wait(listener: &Listener<ipc::Service>, timeout: core::time::Duration) -> Result<bool, IpcError> {
+pub fn wait(
+    listener: &Listener<ipc::Service>,
+    timeout: core::time::Duration,
+) -> Result<bool, IpcError> {
     match listener.timed_wait(|_| {}, timeout) {
         Ok(n) => Ok(n > 0),
         Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(false),
@@ -184,7 +196,11 @@ pub fn wait(listener: &Listener<ipc::Service>, timeout: core::time::Duration) ->
 }
 
 /// A listener on the event service paired with `leaf`.
-pub fn listener(node: &Node<ipc::Service>, prefix: &str, leaf: &str) -> Result<Listener<ipc::Service>, IpcError> {
+pub fn listener(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+    leaf: &str,
+) -> Result<Listener<ipc::Service>, IpcError> {
     events(node, prefix, leaf)?
         .listener_builder()
         .create()
@@ -213,14 +229,19 @@ mod tests {
 
         let sample = PoseSampleV1 {
             sequence: 7,
-            c_h_o: PoseV1 { translation: [0.0, 0.0, 0.6], rotation: [0.1, 0.0, 0.0] },
+            c_h_o: PoseV1 {
+                translation: [0.0, 0.0, 0.6],
+                rotation: [0.1, 0.0, 0.0],
+            },
             ..Default::default()
         };
         publisher.send_copy(sample).unwrap();
         notifier.notify().unwrap();
 
         let mut woke = false;
-        listener.timed_wait(|_| woke = true, Duration::from_secs(10)).unwrap();
+        listener
+            .timed_wait(|_| woke = true, Duration::from_secs(10))
+            .unwrap();
         assert!(woke, "the listener must be woken by the notification");
         let got = subscriber.receive().unwrap().expect("a sample");
         assert_eq!(*got, sample);
@@ -231,11 +252,21 @@ mod tests {
         let prefix = unique_prefix("frames");
         let node = node("messages-test-frames").unwrap();
         let svc = frames(&node, &prefix).unwrap();
-        let publisher = svc.publisher_builder().initial_max_slice_len(640 * 480).create().unwrap();
+        let publisher = svc
+            .publisher_builder()
+            .initial_max_slice_len(640 * 480)
+            .create()
+            .unwrap();
         let subscriber = svc.subscriber_builder().create().unwrap();
 
         let mut sample = publisher.loan_slice_uninit(640 * 480).unwrap();
-        *sample.user_header_mut() = FrameHeaderV1 { sequence: 3, width: 640, height: 480, stride: 640, ..Default::default() };
+        *sample.user_header_mut() = FrameHeaderV1 {
+            sequence: 3,
+            width: 640,
+            height: 480,
+            stride: 640,
+            ..Default::default()
+        };
         let sample = sample.write_from_fn(|i| (i % 251) as u8);
         sample.send().unwrap();
 
@@ -245,7 +276,10 @@ mod tests {
         assert_eq!(got.payload()[1000], (1000 % 251) as u8);
         // The subscriber reads the publisher's shared-memory segment in place, not a copy.
         let mapping = crate::shm::mapping_of(got.payload().as_ptr()).expect("a mapping");
-        assert!(mapping.starts_with("/dev/shm/"), "payload lives in {mapping}");
+        assert!(
+            mapping.starts_with("/dev/shm/"),
+            "payload lives in {mapping}"
+        );
     }
 
     #[test]
@@ -253,7 +287,11 @@ mod tests {
         let prefix = unique_prefix("newest");
         let node = node("messages-test-newest").unwrap();
         let svc = frames(&node, &prefix).unwrap();
-        let publisher = svc.publisher_builder().initial_max_slice_len(16).create().unwrap();
+        let publisher = svc
+            .publisher_builder()
+            .initial_max_slice_len(16)
+            .create()
+            .unwrap();
         let subscriber = svc.subscriber_builder().create().unwrap();
         for seq in 0..5u64 {
             let mut s = publisher.loan_slice_uninit(16).unwrap();
