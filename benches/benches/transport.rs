@@ -3,7 +3,7 @@
 //! acknowledges on an event) against a Unix domain socket pair (the frame copied through the
 //! kernel into the peer's buffer, one byte back). The peer is a thread pinned to core 1, the
 //! sender runs on core 0; only send-to-acknowledgement is timed, not writing the frame nor the
-//! 1 ms pause before each send.
+//! pause before each send.
 //! `cargo bench -p servo-benches --bench transport`. The two-process one-way measurement with
 //! p50 / p99 / max is `servo bench transport`.
 
@@ -26,9 +26,17 @@ use servo_messages::{FrameHeaderV1, ipc};
 const ACK: &str = "bench_ack";
 const WAIT: Duration = Duration::from_secs(5);
 const SIZES: [usize; 2] = [64 << 10, 8 << 20];
-/// The peer sleeps this long before every frame, whatever its size: on a VM an idle vCPU wakes
-/// more slowly the longer it has idled, and writing 8 MiB first would count against large frames.
-const IDLE: Duration = Duration::from_millis(1);
+/// Each frame is sent this long after the previous acknowledgement (the next frame is written
+/// meanwhile), so the peer has idled equally long whatever the size: on a VM an idle vCPU wakes
+/// more slowly the longer it has idled, and writing 8 MiB would count against large frames.
+const IDLE: Duration = Duration::from_millis(3);
+
+fn sleep_until(t: Instant) {
+    let now = Instant::now();
+    if t > now {
+        thread::sleep(t - now);
+    }
+}
 
 fn pin(cpu: usize) {
     // Unpinned on a one-core machine: the numbers are then only less meaningful.
@@ -88,6 +96,7 @@ fn bench_iceoryx2(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::from_parameter(bytes), &bytes, |b, &bytes| {
             b.iter_custom(|iters| {
                 let mut spent = Duration::ZERO;
+                let mut acked = Instant::now();
                 for seq in 0..iters {
                     let mut s = publisher
                         .loan_slice_uninit(bytes)
@@ -97,12 +106,13 @@ fn bench_iceoryx2(c: &mut Criterion) {
                         sequence: seq,
                         ..Default::default()
                     };
-                    thread::sleep(IDLE);
+                    sleep_until(acked + IDLE);
                     let t0 = Instant::now();
                     s.send().expect("send");
                     notifier.notify().expect("notify");
                     assert!(ipc::wait(&ack, WAIT).expect("wait"), "no acknowledgement");
-                    spent += t0.elapsed();
+                    acked = Instant::now();
+                    spent += acked - t0;
                 }
                 spent
             })

@@ -14,10 +14,12 @@
 //!   `read_exact` until the whole frame is in its own buffer (the copy a socket implies).
 //!
 //! After each frame the peer acknowledges (an event back, or one byte). The sender prepares the
-//! next frame, then pauses `--gap-us` before stamping and sending it, so that the peer has been
-//! asleep equally long for every size (on a VM, waking an idle vCPU costs more the longer it has
-//! been idle; writing 8 MiB first would otherwise count against the large frames). Like the
-//! control process, the sender holds `/dev/cpu_dma_latency` at 0 while it runs.
+//! next frame and sends it `--gap-us` after it saw the acknowledgement, so that the peer has been
+//! asleep equally long for every size: on a VM, waking an idle vCPU costs more the longer it has
+//! idled (measured: 30 us after 1 ms, 80 us after 5 ms), and writing 8 MiB between two frames
+//! would otherwise count against the large frames. A frame not ready by then is sent at once and
+//! counted (`late sends` on stderr). Like the control process, the sender holds
+//! `/dev/cpu_dma_latency` at 0 while it runs.
 //! The peer records the one-way latencies (receive time minus send time, both CLOCK_MONOTONIC)
 //! in an HdrHistogram and prints p50 / p99 / max as a JSON line. Producing the image is not
 //! part of the measured time for either transport.
@@ -86,7 +88,7 @@ pub struct TransportArgs {
     #[arg(long, value_delimiter = ',', value_parser = parse_size, default_value = "64K,256K,1M,2M,4M,8M")]
     pub sizes: Vec<usize>,
     /// Measured frames per transport and size (after the warm-up).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 500)]
     pub count: u64,
     /// Frames sent first and not measured (page faults, first connections).
     #[arg(long, default_value_t = 50)]
@@ -105,8 +107,9 @@ pub struct TransportArgs {
     /// Core of the receiving process.
     #[arg(long, default_value_t = 1)]
     pub peer_cpu: usize,
-    /// Pause between a frame being ready and its send, microseconds.
-    #[arg(long, default_value_t = 1000)]
+    /// Time from an acknowledgement to the next send, microseconds (the next frame is written
+    /// meanwhile, so it must be longer than writing the largest frame).
+    #[arg(long, default_value_t = 4000)]
     pub gap_us: u64,
     /// Give up on a frame not acknowledged within this many seconds.
     #[arg(long, default_value_t = 5.0)]
@@ -384,14 +387,13 @@ fn send_iceoryx2(a: &TransportArgs, bytes: usize) -> anyhow::Result<Stats> {
         .map_err(|e| sipc::IpcError::new(&prefix, "cannot connect to the peer", e))?;
     let image = image(bytes);
     let timeout = Duration::from_secs_f64(a.timeout_s);
-    let gap = Duration::from_micros(a.gap_us);
+    let mut pace = Pace::new(a.gap_us);
     for sequence in 0..a.warmup + a.count {
         let sample = publisher
             .loan_slice_uninit(bytes)
             .map_err(|e| sipc::IpcError::new(&prefix, "cannot loan a frame", e))?;
         let mut sample = sample.write_from_slice(&image);
-        // The frame is ready; wait with the peer asleep, the same time for every size.
-        std::thread::sleep(gap);
+        pace.wait();
         *sample.user_header_mut() = FrameHeaderV1 {
             sequence,
             width: bytes as u32,
@@ -410,8 +412,52 @@ fn send_iceoryx2(a: &TransportArgs, bytes: usize) -> anyhow::Result<Stats> {
             .map_err(|e| sipc::IpcError::new(&prefix, "cannot notify", e))?;
         wait_event(&ack, timeout)
             .with_context(|| format!("acknowledgement of frame {sequence}"))?;
+        pace.acknowledged();
     }
+    pace.report(Transport::Iceoryx2, bytes);
     peer.finish()
+}
+
+/// Sends each frame a fixed time after the previous acknowledgement.
+struct Pace {
+    gap: Duration,
+    acked: Instant,
+    late: u64,
+}
+
+impl Pace {
+    fn new(gap_us: u64) -> Self {
+        Self {
+            gap: Duration::from_micros(gap_us),
+            acked: Instant::now(),
+            late: 0,
+        }
+    }
+
+    fn wait(&mut self) {
+        let due = self.acked + self.gap;
+        let now = Instant::now();
+        if now < due {
+            std::thread::sleep(due - now);
+        } else {
+            self.late += 1;
+        }
+    }
+
+    fn acknowledged(&mut self) {
+        self.acked = Instant::now();
+    }
+
+    fn report(&self, t: Transport, bytes: usize) {
+        if self.late > 0 {
+            eprintln!(
+                "servo bench: {} at {bytes} B: {} late sends (frame not ready {:?} after the acknowledgement; raise --gap-us)",
+                t.name(),
+                self.late,
+                self.gap
+            );
+        }
+    }
 }
 
 /// Waits for one notification on `listener`, up to `timeout` in all.
@@ -444,17 +490,19 @@ fn send_socket(a: &TransportArgs, bytes: usize) -> anyhow::Result<Stats> {
         stream.set_read_timeout(Some(timeout))?;
         peer.wait_ready()?;
         let mut frame = image(bytes);
-        let gap = Duration::from_micros(a.gap_us);
+        let mut pace = Pace::new(a.gap_us);
         let mut ack = [0u8; 1];
         for sequence in 0..a.warmup + a.count {
             frame[8..16].copy_from_slice(&sequence.to_ne_bytes());
-            std::thread::sleep(gap);
+            pace.wait();
             frame[..8].copy_from_slice(&monotonic_ns().to_ne_bytes());
             stream.write_all(&frame).context("writing a frame")?;
             stream
                 .read_exact(&mut ack)
                 .with_context(|| format!("acknowledgement of frame {sequence}"))?;
+            pace.acknowledged();
         }
+        pace.report(Transport::UnixSocket, bytes);
         peer.finish()
     })();
     let _ = std::fs::remove_file(&path);
