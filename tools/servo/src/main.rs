@@ -49,7 +49,7 @@ enum Command {
     Design(cmd::design::DesignCmd),
     /// Simulate a controller on a scenario: design model or multi-rate six-coordinate model.
     Simulate(cmd::simulate::SimulateArgs),
-    /// Performance measurements: frame transport (iceoryx2 against a Unix socket).
+    /// Performance measurements: frame transport (iceoryx2 against a Unix socket), fast ticks.
     #[command(subcommand)]
     Bench(cmd::bench::BenchCmd),
 }
