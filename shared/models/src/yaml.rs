@@ -12,6 +12,9 @@ use opencv::prelude::MatTraitConstManual;
 
 use crate::{CameraModel, ModelError};
 
+/// Largest `rows` or `cols` of a matrix in a camera file (the largest real one is 1 x 14).
+const MAX_MATRIX_DIM: i32 = 16;
+
 impl CameraModel {
     /// Reads an OpenCV camera YAML (or XML/JSON) file.
     pub fn read_yaml(path: &Path) -> Result<Self, ModelError> {
@@ -79,6 +82,22 @@ impl CameraModel {
             let node = fs.get(key).map_err(cv(key))?;
             if node.is_none().map_err(cv(key))? {
                 return Err(missing(key));
+            }
+            // OpenCV allocates the matrix from its `rows` and `cols` before reading any data:
+            // a size that is not a small integer would ask for gigabytes (found by fuzzing).
+            for dim in ["rows", "cols"] {
+                let n = node.get(dim).map_err(cv(key))?;
+                let ok = n.is_int().map_err(cv(key))?
+                    && (1..=MAX_MATRIX_DIM).contains(&n.to_i32().map_err(cv(key))?);
+                if !ok {
+                    return Err(ModelError::CameraFileKey {
+                        path: origin.into(),
+                        key,
+                        message: format!(
+                            "expected an opencv-matrix with integer `{dim}` from 1 to {MAX_MATRIX_DIM}"
+                        ),
+                    });
+                }
             }
             let m = node.mat().map_err(cv(key))?;
             if m.empty() {

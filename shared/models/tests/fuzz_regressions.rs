@@ -1,0 +1,33 @@
+//! Inputs the fuzzers found (fuzz/, tools/fuzz.sh), kept as regression tests: each must give a
+//! clear error, never an abort or a panic.
+
+use servo_models::CameraModel;
+
+/// `fuzz/artifacts/camera_yaml/crash-7dba753c…`: a camera matrix whose `rows` is not a number
+/// (and which has two `rows`, no `data`). OpenCV read it as a matrix of absurd size and tried
+/// to allocate about 86 GB (the sanitizer's allocator aborted). It must be refused.
+#[test]
+fn camera_matrix_with_a_non_numeric_size_is_an_error() {
+    let text = "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: v-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   daya: [ -0.1, 0.01, 0., 0., 0. ]\n";
+    let r = CameraModel::from_yaml_str(text, "fuzz-camera.yaml");
+    let e = r.expect_err("a camera matrix without numbers is refused");
+    let msg = e.to_string();
+    assert!(msg.contains("fuzz-camera.yaml"), "{msg}");
+    assert!(
+        msg.contains("camera_matrix") && msg.contains("rows"),
+        "{msg}"
+    );
+}
+
+/// The same guard on a size that is a number but an absurd one.
+#[test]
+fn camera_matrix_of_absurd_size_is_an_error_before_any_allocation() {
+    let text = "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 2000000000\n   cols: 2000000000\n   dt: d\n   data: [ 1. ]\n";
+    let msg = CameraModel::from_yaml_str(text, "big.yaml")
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        msg.contains("big.yaml") && msg.contains("camera_matrix"),
+        "{msg}"
+    );
+}
