@@ -8,12 +8,14 @@ use nalgebra::{Isometry3, Matrix3, Rotation3};
 use servo_vision::estimate::{Observations, refine, tsai};
 
 fn data_dir() -> PathBuf {
-    // The shared test data, or a copy beside this test.
-    let shared = PathBuf::from("/work/shared/testdata/tsai");
-    if shared.is_dir() {
-        shared
+    // The test data given beside the repository (`<repo>/../shared/testdata/tsai`), or a copy
+    // beside this test.
+    let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let beside = manifest.join("../../../shared/testdata/tsai");
+    if beside.is_dir() {
+        beside
     } else {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/tsai")
+        manifest.join("tests/data/tsai")
     }
 }
 
