@@ -15,6 +15,20 @@ use crate::{CameraModel, ModelError};
 /// Largest `rows` or `cols` of a matrix in a camera file (the largest real one is 1 x 14).
 const MAX_MATRIX_DIM: i32 = 16;
 
+/// Refuses text that OpenCV 4.6's YAML parser never returns from (found by fuzzing): a second
+/// `%YAML` directive after the first line (`---%YAML:10` then a line `.---` makes
+/// `FileStorage::open` loop forever). The directive is only valid as the first line.
+fn refuse_parser_traps(text: &str, origin: &str) -> Result<(), ModelError> {
+    let body = text.strip_prefix("%YAML").unwrap_or(text);
+    if body.contains("%YAML") {
+        return Err(ModelError::CameraFile {
+            path: origin.into(),
+            message: "a %YAML directive after the first line".into(),
+        });
+    }
+    Ok(())
+}
+
 impl CameraModel {
     /// Reads an OpenCV camera YAML (or XML/JSON) file.
     pub fn read_yaml(path: &Path) -> Result<Self, ModelError> {
@@ -24,6 +38,9 @@ impl CameraModel {
                 path: name,
                 message: "no such file".into(),
             });
+        }
+        if let Ok(text) = std::fs::read_to_string(path) {
+            refuse_parser_traps(&text, &name)?;
         }
         let fs = FileStorage::new(path, core::FileStorage_Mode::READ as i32, "").map_err(|e| {
             ModelError::CameraFile {
@@ -36,6 +53,7 @@ impl CameraModel {
 
     /// Parses the text of an OpenCV camera YAML; `origin` names it in errors.
     pub fn from_yaml_str(text: &str, origin: &str) -> Result<Self, ModelError> {
+        refuse_parser_traps(text, origin)?;
         let flags = core::FileStorage_Mode::READ as i32 | core::FileStorage_Mode::MEMORY as i32;
         let fs = FileStorage::new(text, flags, "").map_err(|e| ModelError::CameraFile {
             path: origin.into(),

@@ -31,3 +31,22 @@ fn camera_matrix_of_absurd_size_is_an_error_before_any_allocation() {
         "{msg}"
     );
 }
+
+/// `fuzz/artifacts/camera_yaml/timeout-dd635ca1…`: OpenCV 4.6's YAML parser loops forever on
+/// a second `%YAML` directive glued to `---` followed by a line `.---`. Refused before OpenCV
+/// sees it (without the guard this test never ends).
+#[test]
+fn a_second_yaml_directive_is_refused_instead_of_hanging_opencv() {
+    let text = "%YAML:1.0\n---%YAML:10\n.---\nimage_width: 640\n";
+    let msg = CameraModel::from_yaml_str(text, "loop.yaml")
+        .expect_err("refused")
+        .to_string();
+    assert!(msg.contains("loop.yaml") && msg.contains("%YAML"), "{msg}");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("loop.yaml");
+    std::fs::write(&path, text).unwrap();
+    let msg = CameraModel::read_yaml(&path)
+        .expect_err("refused")
+        .to_string();
+    assert!(msg.contains("%YAML"), "{msg}");
+}
