@@ -15,16 +15,27 @@ use crate::{CameraModel, ModelError};
 /// Largest `rows` or `cols` of a matrix in a camera file (the largest real one is 1 x 14).
 const MAX_MATRIX_DIM: i32 = 16;
 
-/// Refuses text that OpenCV 4.6's YAML parser never returns from (found by fuzzing): a second
-/// `%YAML` directive after the first line (`---%YAML:10` then a line `.---` makes
-/// `FileStorage::open` loop forever). The directive is only valid as the first line.
+/// Refuses text that OpenCV 4.6's YAML parser never returns from (found by fuzzing, see
+/// docs/RELIABILITY.md): document markers glued to text (`---%YAML:10`, `----image_w1.0`),
+/// which with some following lines make `FileStorage::open` loop forever, and a `%YAML`
+/// directive anywhere but the first line (where alone it is valid). Files OpenCV writes have
+/// `---` alone on its line.
 fn refuse_parser_traps(text: &str, origin: &str) -> Result<(), ModelError> {
-    let body = text.strip_prefix("%YAML").unwrap_or(text);
-    if body.contains("%YAML") {
-        return Err(ModelError::CameraFile {
+    let refuse = |line: usize, what: &str| {
+        Err(ModelError::CameraFile {
             path: origin.into(),
-            message: "a %YAML directive after the first line".into(),
-        });
+            message: format!("line {line}: {what}"),
+        })
+    };
+    for (i, line) in text.lines().enumerate() {
+        if i > 0 && line.contains("%YAML") {
+            return refuse(i + 1, "a %YAML directive after the first line");
+        }
+        if let Some(rest) = line.strip_prefix("---")
+            && rest.chars().next().is_some_and(|c| !c.is_whitespace())
+        {
+            return refuse(i + 1, "text glued to the document marker `---`");
+        }
     }
     Ok(())
 }

@@ -50,3 +50,17 @@ fn a_second_yaml_directive_is_refused_instead_of_hanging_opencv() {
         .to_string();
     assert!(msg.contains("%YAML"), "{msg}");
 }
+
+/// `fuzz/artifacts/camera_yaml/timeout-…` (second run): document markers glued to text on two
+/// lines, which OpenCV 4.6's parser also never returns from.
+#[test]
+fn text_glued_to_a_document_marker_is_refused_instead_of_hanging_opencv() {
+    let text = "%YAML:1.0\n----image_w1.0\n----image_width: 64m\nag\n";
+    let msg = CameraModel::from_yaml_str(text, "glued.yaml")
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        msg.contains("glued.yaml") && msg.contains("line 2"),
+        "{msg}"
+    );
+}
