@@ -195,7 +195,13 @@ impl CameraModel {
         for (o, v) in d5.iter_mut().zip(&dist) {
             *o = *v;
         }
-        CameraModel::new(width, height, [k[0], k[4], k[2], k[5]], d5)
+        // A bad value is named with the file it came from (found by fuzzing).
+        CameraModel::new(width, height, [k[0], k[4], k[2], k[5]], d5).map_err(|e| {
+            ModelError::CameraFile {
+                path: origin.into(),
+                message: e.to_string(),
+            }
+        })
     }
 
     /// Writes this camera as an OpenCV camera YAML file.

@@ -64,3 +64,14 @@ fn text_glued_to_a_document_marker_is_refused_instead_of_hanging_opencv() {
         "{msg}"
     );
 }
+
+/// `fuzz/artifacts/camera_yaml/crash-…` (third run): a focal length of 0 was refused with
+/// "camera parameter `fx`: ..." and no word of which file it came from.
+#[test]
+fn a_bad_camera_parameter_names_the_file() {
+    let text = "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 0., 0., 320., 0., 800., 240., 0., 0., 1. ]\n";
+    let msg = CameraModel::from_yaml_str(text, "zero-fx.yaml")
+        .expect_err("refused")
+        .to_string();
+    assert!(msg.contains("zero-fx.yaml") && msg.contains("fx"), "{msg}");
+}
