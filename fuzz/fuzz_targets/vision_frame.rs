@@ -8,6 +8,16 @@ use libfuzzer_sys::fuzz_target;
 use servo_config::SystemConfig;
 use servo_models::CameraModel;
 use servo_vision::{GrayImage, Tracker};
+use std::sync::OnceLock;
+
+fn setup() -> &'static (SystemConfig, CameraModel) {
+    static S: OnceLock<(SystemConfig, CameraModel)> = OnceLock::new();
+    S.get_or_init(|| {
+        let cfg = SystemConfig::embedded();
+        let camera = CameraModel::from_spec(&cfg.camera.intrinsics).expect("embedded intrinsics");
+        (cfg, camera)
+    })
+}
 
 fuzz_target!(|data: &[u8]| {
     if data.len() < 12 {
@@ -21,9 +31,8 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     assert!(img.stride() * (img.height() - 1) + img.width() <= payload.len());
-    let cfg = SystemConfig::embedded();
-    let camera = CameraModel::from_spec(&cfg.camera.intrinsics).expect("embedded intrinsics");
-    let mut tracker = Tracker::new(camera, cfg.target.clone(), &cfg.vision);
+    let (cfg, camera) = setup();
+    let mut tracker = Tracker::new(*camera, cfg.target.clone(), &cfg.vision);
     let _ = tracker.process(img);
     // Twice: the second frame takes the tracking path when the first found the grid.
     let _ = tracker.process(img);
