@@ -16,7 +16,7 @@
 //! After each frame the peer acknowledges (an event back, or one byte). The sender prepares the
 //! next frame and sends it `--gap-us` after it saw the acknowledgement, so that the peer has been
 //! asleep equally long for every size: on a VM, waking an idle vCPU costs more the longer it has
-//! idled (measured: 30 us after 1 ms, 80 us after 5 ms), and writing 8 MiB between two frames
+//! idled (measured here: p50 54 us after 1 ms, 83 us after 5 ms), and writing 8 MiB between two frames
 //! would otherwise count against the large frames. A frame not ready by then is sent at once and
 //! counted (`late sends` on stderr). Like the control process, the sender holds
 //! `/dev/cpu_dma_latency` at 0 while it runs.
