@@ -18,8 +18,8 @@ const MAX_MATRIX_DIM: i32 = 16;
 /// Refuses text that OpenCV 4.6's YAML parser never returns from (found by fuzzing, see
 /// docs/RELIABILITY.md): document markers glued to text (`---%YAML:10`, `----image_w1.0`),
 /// which with some following lines make `FileStorage::open` loop forever, and a `%YAML`
-/// directive anywhere but the first line (where alone it is valid). Files OpenCV writes have
-/// `---` alone on its line.
+/// directive anywhere but alone on the first line. Files OpenCV writes start `%YAML:1.0` and
+/// have `---` alone on its line.
 fn refuse_parser_traps(text: &str, origin: &str) -> Result<(), ModelError> {
     let refuse = |line: usize, what: &str| {
         Err(ModelError::CameraFile {
@@ -27,6 +27,15 @@ fn refuse_parser_traps(text: &str, origin: &str) -> Result<(), ModelError> {
             message: format!("line {line}: {what}"),
         })
     };
+    if text.starts_with("%YAML") {
+        let first = text.lines().next().unwrap_or("").trim_end();
+        if first != "%YAML:1.0" && first != "%YAML 1.0" && first != "%YAML 1.2" {
+            return refuse(
+                1,
+                "expected the directive `%YAML:1.0` alone on the first line",
+            );
+        }
+    }
     for (i, line) in text.lines().enumerate() {
         if i > 0 && line.contains("%YAML") {
             return refuse(i + 1, "a %YAML directive after the first line");

@@ -75,3 +75,17 @@ fn a_bad_camera_parameter_names_the_file() {
         .to_string();
     assert!(msg.contains("zero-fx.yaml") && msg.contains("fx"), "{msg}");
 }
+
+/// `fuzz/artifacts/camera_yaml/timeout-…` (fourth run): a malformed first line, another text
+/// OpenCV 4.6's parser never returns from.
+#[test]
+fn a_malformed_yaml_directive_is_refused_instead_of_hanging_opencv() {
+    let text = "%YAML:1.rows: 1\n   cols: 5\n   dt: d\n :1.-\nimage_width: 0.,0,0. ]";
+    let msg = CameraModel::from_yaml_str(text, "directive.yaml")
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        msg.contains("directive.yaml") && msg.contains("line 1"),
+        "{msg}"
+    );
+}
