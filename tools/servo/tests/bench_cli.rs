@@ -1,0 +1,56 @@
+//! `servo bench transport` end to end: the peer process is started, both transports carry
+//! frames, the JSON has the fields. Small and few frames: a check that it works, not a
+//! measurement (speed is measured by the command itself, docs/PERFORMANCE.md).
+
+use std::process::Command;
+
+#[test]
+fn transport_json_lists_both_transports_for_each_size() {
+    let out = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args([
+            "bench",
+            "transport",
+            "--json",
+            "--sizes",
+            "64K,1M",
+            "--count",
+            "20",
+        ])
+        .args(["--warmup", "2", "--gap-us", "200"])
+        .output()
+        .expect("run servo");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "servo bench transport failed: {stderr}"
+    );
+    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    let rows = rows.as_array().expect("a list");
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    for t in ["iceoryx2", "unix-socket"] {
+        for bytes in [65536u64, 1 << 20] {
+            let r = rows
+                .iter()
+                .find(|r| r["transport"] == t && r["bytes"] == bytes)
+                .unwrap_or_else(|| panic!("no row for {t} at {bytes}: {rows:?}"));
+            assert_eq!(r["count"], 20, "{r}");
+            let (p50, p99, max) = (
+                r["p50_us"].as_f64().unwrap(),
+                r["p99_us"].as_f64().unwrap(),
+                r["max_us"].as_f64().unwrap(),
+            );
+            assert!(p50 > 0.0 && p50 <= p99 && p99 <= max, "{r}");
+        }
+    }
+}
+
+#[test]
+fn a_bad_size_is_named() {
+    let out = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(["bench", "transport", "--sizes", "64Q"])
+        .output()
+        .expect("run servo");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("64Q"), "{stderr}");
+}
