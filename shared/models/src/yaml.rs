@@ -37,7 +37,7 @@ fn refuse_parser_traps(text: &str, origin: &str) -> Result<(), ModelError> {
         }
     }
     for (i, line) in text.lines().enumerate() {
-        if i > 0 && line.contains("%YAML") {
+        if i > 0 && (line.contains("%YAML") || line.starts_with('%')) {
             return refuse(i + 1, "a %YAML directive after the first line");
         }
         if let Some(rest) = line.strip_prefix("---")

@@ -89,3 +89,17 @@ fn a_malformed_yaml_directive_is_refused_instead_of_hanging_opencv() {
         "{msg}"
     );
 }
+
+/// `fuzz/artifacts/camera_yaml/timeout-…` (fifth run): a directive-like line (`%YM...`) after
+/// the first, a fourth text OpenCV 4.6's parser never returns from.
+#[test]
+fn a_directive_after_the_first_line_is_refused_instead_of_hanging_opencv() {
+    let text = "%YAML:1.0\n%YM--ix: !enc\n   rows: 3\n   cols:.0\n%YM--ix: !enc\n   rows: 3\n";
+    let msg = CameraModel::from_yaml_str(text, "percent.yaml")
+        .expect_err("refused")
+        .to_string();
+    assert!(
+        msg.contains("percent.yaml") && msg.contains("line 2"),
+        "{msg}"
+    );
+}
