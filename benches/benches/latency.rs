@@ -9,7 +9,8 @@ use servo_latency::{LatencyLogBuilder, MetricSpec};
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("latency");
-    g.measurement_time(Duration::from_secs(3)).warm_up_time(Duration::from_secs(1));
+    g.measurement_time(Duration::from_secs(3))
+        .warm_up_time(Duration::from_secs(1));
 
     // record + drain in batches of 1024 (the ring's size), so the ring never fills.
     let mut b = LatencyLogBuilder::new().ring_capacity(1024);
@@ -24,7 +25,9 @@ fn bench(c: &mut Criterion) {
             logger.drain();
         })
     });
-    g.bench_function("monotonic_ns", |bch| bch.iter(|| black_box(servo_rt::monotonic_ns())));
+    g.bench_function("monotonic_ns", |bch| {
+        bch.iter(|| black_box(servo_rt::monotonic_ns()))
+    });
     g.finish();
 }
 
