@@ -246,7 +246,8 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                 epoch_ns,
             };
             let mut lp = RtLoop::new(&rt_cfg, parts);
-            Some(lp.run(monotonic_ns))
+            let code = lp.run(monotonic_ns);
+            Some((code, lp.link().driver.counters()))
         })
         .context("starting the real-time thread")?;
     let report = report_rx
@@ -289,6 +290,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => bail!("real-time setup refused and processes.control.on_refused = \"stop\""),
         Some(c) => c,
     };
+    let (code, link) = code;
     let c = &counters;
     let get = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
     let json = serde_json::json!({
@@ -317,6 +319,14 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             })
             .collect::<serde_json::Map<_, _>>(),
         "rt": {"mlocked": mlocked, "sched_fifo": fifo, "cpu": cpu},
+        "link": {
+            "requests": link.requests, "replies": link.replies, "late_replies": link.late_replies,
+            "missed_reported": link.missed_reported, "clipped_reported": link.clipped_reported,
+            "saturated": link.saturated, "naks_sent": link.naks_sent, "naks_received": link.naks_received,
+            "crc_errors": link.crc_errors, "resyncs": link.resyncs, "link_restarts": link.link_restarts,
+            "alter_ends": link.alter_ends, "protocol_errors": link.protocol_errors,
+            "terminal_dropped": link.terminal_dropped, "events_dropped": link.events_dropped,
+        },
     });
     write_atomic(
         &out_dir.join("control-summary.json"),

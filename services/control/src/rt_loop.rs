@@ -197,6 +197,11 @@ impl<L: AlterLink> RtLoop<L> {
         }
     }
 
+    /// The link, to read its counters once the loop has ended.
+    pub fn link(&self) -> &L {
+        &self.link
+    }
+
     /// The gripper's set point as the loop models it (start pose plus the corrections sent).
     pub fn gripper_pose(&self) -> Transform {
         self.w_h_g

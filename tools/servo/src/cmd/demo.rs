@@ -437,6 +437,7 @@ fn report(
             "window": "true relative pose (camera ground truth) against the desired pose, from 3 s after the object starts moving to the end",
         },
         "rt": ctl["rt"],
+        "link": ctl["link"],
         "controller": format!("{:?}", cfg.control.controller),
         "alter_ended_by": ctl["alter_ended_by"],
         "failure": failure,
@@ -496,9 +497,15 @@ fn report(
         report["rejected_frames"],
         vision_restarts
     );
-    println!(
-        "  tracking after {from_s:.0} s: RMS {rms_mm:.2} mm {rms_deg:.3} deg, max {max_mm:.2} mm {max_deg:.3} deg"
-    );
+    if n == 0 {
+        println!(
+            "  tracking: no samples after {from_s:.0} s (the run ended before the object had moved 3 s)"
+        );
+    } else {
+        println!(
+            "  tracking after {from_s:.0} s: RMS {rms_mm:.2} mm {rms_deg:.3} deg, max {max_mm:.2} mm {max_deg:.3} deg"
+        );
+    }
     for k in [
         "reply",
         "tick_jitter",
