@@ -7,4 +7,4 @@ cd "$(dirname "$0")/.."
 bash tools/setup.sh
 cargo build --release --quiet --workspace --bins
 if [ $# -eq 0 ]; then set -- demo; fi
-exec target/release/servo "$@"
+exec "${CARGO_TARGET_DIR:-target}/release/servo" "$@"
