@@ -122,6 +122,9 @@ fn run(args: Args) -> anyhow::Result<()> {
     let period = Duration::from_secs_f64(1.0 / cfg.camera.frame_rate_hz);
     let mut timer = PeriodicTimer::new(period)?;
     let mut track = RobotTrack::default();
+    let readout_ns = (cfg.camera.synthetic.readout_ms * 1e6) as u64;
+    let max_lead_ns = (period.as_nanos() as u64) * 8 / 10;
+    let mut render_lead_ns = 3_000_000u64.min(max_lead_ns);
     let mut sequence = 0u64;
     let mut waiting_noted = false;
     let pid = std::process::id();
@@ -141,7 +144,16 @@ fn run(args: Args) -> anyhow::Result<()> {
             break;
         }
         timer.wait()?;
-        let capture_ns = monotonic_ns();
+        let woke_ns = monotonic_ns();
+        // The synthetic camera renders ahead: it takes the exposure a measured rendering time
+        // after waking, so that the frame leaves `readout_ms` after its capture (a real camera
+        // captures at once and spends the readout).
+        let capture_ns = match source {
+            Source::Synthetic(_) => (woke_ns + render_lead_ns)
+                .saturating_sub(readout_ns)
+                .max(woke_ns),
+            Source::Replay(_) => woke_ns,
+        };
         while let Some(s) = robot_sub
             .receive()
             .map_err(|e| ipc::IpcError::new(prefix, "robot-state receive", e))?
@@ -180,6 +192,18 @@ fn run(args: Args) -> anyhow::Result<()> {
         };
         if !produced {
             continue;
+        }
+        if matches!(source, Source::Synthetic(_)) {
+            // Learn the rendering time (slow to forget the slow frames), then hold the frame
+            // until its readout is over.
+            let took = monotonic_ns().saturating_sub(woke_ns);
+            render_lead_ns = ((render_lead_ns * 15 + took * 3 / 2) / 16)
+                .max(took)
+                .min(max_lead_ns);
+            let due = capture_ns + readout_ns;
+            if monotonic_ns() < due {
+                servo_rt::timer::sleep_until_ns(due)?;
+            }
         }
         *sample.user_header_mut() = FrameHeaderV1 {
             sequence,

@@ -104,6 +104,11 @@ pub struct SyntheticSection {
     pub dot_level: u8,
     /// Seed of the noise generator (runs are repeatable).
     pub seed: u64,
+    /// Time from the middle of the exposure to the frame being available, milliseconds: the
+    /// camera's readout and transfer. The synthetic camera renders ahead of the capture time by
+    /// its own measured rendering time, so that its frames leave this long after their capture,
+    /// whatever the simulator's rendering costs (a frame that took longer leaves late).
+    pub readout_ms: f64,
 }
 
 impl Default for SyntheticSection {
@@ -118,6 +123,7 @@ impl Default for SyntheticSection {
             background_level: 220,
             dot_level: 30,
             seed: 1,
+            readout_ms: 0.5,
         }
     }
 }
@@ -162,6 +168,14 @@ impl Validate for SyntheticSection {
             0.0,
             0.9,
             "(fraction)",
+        );
+        range_f64(
+            issues,
+            &format!("{key}.readout_ms"),
+            self.readout_ms,
+            0.0,
+            1000.0,
+            "milliseconds",
         );
         if self.background_level.abs_diff(self.dot_level) < 20 {
             issues.push(Issue::new(

@@ -327,9 +327,12 @@ fn run_system(
         }
         if last_line.elapsed() >= Duration::from_secs(1) {
             last_line = Instant::now();
-            println!("{}", monitor.progress(t));
+            let line = monitor.progress(t);
+            println!("{line}");
             let status = serde_json::json!({
                 "t_s": t, "tick": monitor.seen.last_tick, "pose_samples": monitor.seen.pose_samples,
+                "missed_replies": monitor.seen.missed_replies, "rejected_frames": monitor.seen.rejected_frames,
+                "last_second": line,
                 "processes": [
                     {"name": "control", "pid": control.pid()},
                     {"name": "camera", "pid": camera.pid(), "restarts": camera.restarts},
