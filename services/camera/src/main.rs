@@ -16,14 +16,14 @@ use std::{
     time::Duration,
 };
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::Parser;
 use servo_camera::{
     replay::{FrameSource, ImageFolder, VideoSource},
     robot_track::{RobotTrack, to_wire},
     synthetic::SyntheticCamera,
 };
-use servo_config::{SystemConfig, camera::SourceKind, processes::OnRefused};
+use servo_config::{SystemConfig, camera::SourceKind};
 use servo_messages::{FrameHeaderV1, TruthV1, field, ipc, pixel_format};
 use servo_rt::{PeriodicTimer, monotonic_ns};
 
@@ -62,15 +62,13 @@ enum Source {
 
 fn run(args: Args) -> anyhow::Result<()> {
     let cfg = SystemConfig::load(args.config.as_deref())?;
+    // With `on_refused = "stop"` a refusal is an error here; with "degrade" it is reported.
     let report = servo_rt::apply(&cfg.processes.camera)?;
     if !report.complete() {
         eprintln!(
             "servo-camera: real-time setup incomplete: {}",
             report.summary()
         );
-        if cfg.processes.camera.on_refused == OnRefused::Stop {
-            bail!("stopping: processes.camera.on_refused = \"stop\"");
-        }
     }
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {

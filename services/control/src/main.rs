@@ -26,7 +26,7 @@ use std::{
 
 use anyhow::{Context, bail};
 use clap::Parser;
-use servo_config::{SystemConfig, processes::OnRefused};
+use servo_config::SystemConfig;
 use servo_control::{
     ControlCore, Correction,
     rt_loop::{AlterLink, LinkEvent, RtCounters, RtLoop, RtMetrics, RtParts},
@@ -212,11 +212,8 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         .stack_size(1 << 20)
         .spawn(move || {
             let report = servo_rt::apply(&rt_cfg.processes.control);
-            let refused_stop = match &report {
-                Ok(r) => !r.complete() && rt_cfg.processes.control.on_refused == OnRefused::Stop,
-                Err(_) => true,
-            };
-            if refused_stop {
+            // `apply` already fails on a refusal when `on_refused = "stop"`.
+            if report.is_err() {
                 let _ = report_tx.send((report, Ok(())));
                 return None;
             }

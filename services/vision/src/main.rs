@@ -16,9 +16,9 @@ use std::{
     time::Duration,
 };
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::Parser;
-use servo_config::{SystemConfig, processes::OnRefused, vision::EstimatorKind};
+use servo_config::{SystemConfig, vision::EstimatorKind};
 use servo_messages::{PoseSampleV1, PoseV1, estimator_id, ipc, pixel_format, pose_status};
 use servo_models::CameraModel;
 use servo_rt::monotonic_ns;
@@ -76,15 +76,13 @@ fn estimator_code(k: EstimatorKind) -> u32 {
 
 fn run(args: Args) -> anyhow::Result<()> {
     let cfg = SystemConfig::load(args.config.as_deref())?;
+    // With `on_refused = "stop"` a refusal is an error here; with "degrade" it is reported.
     let report = servo_rt::apply(&cfg.processes.vision)?;
     if !report.complete() {
         eprintln!(
             "servo-vision: real-time setup incomplete: {}",
             report.summary()
         );
-        if cfg.processes.vision.on_refused == OnRefused::Stop {
-            bail!("stopping: processes.vision.on_refused = \"stop\"");
-        }
     }
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
