@@ -197,7 +197,9 @@ fn the_closed_loop_runs_as_a_plain_user_whose_segments_no_one_else_can_open() {
                     "if=/dev/zero",
                     &format!("of={p}"),
                     "count=1",
-                    "conv=notrunc",
+                    // Never create the file: a segment removed since it was listed (its process
+                    // ended) must not come back as a new file of the other user's.
+                    "conv=notrunc,nocreat",
                 ],
             ),
             Duration::from_secs(10),
