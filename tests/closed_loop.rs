@@ -212,10 +212,6 @@ fn killing_control_ends_alter_and_the_supervisor_says_so() {
     let cfg = config_file(dir.path(), "kill-control", |t| t);
     let out = dir.path().join("out");
     let prefix = format!("t{}-kill-control", std::process::id());
-    let status = std::env::temp_dir()
-        .join("servo")
-        .join(&prefix)
-        .join("status.json");
     let child = Command::new(binary("servo"))
         .args(["demo", "--duration", "60", "--config"])
         .arg(&cfg)
@@ -228,17 +224,14 @@ fn killing_control_ends_alter_and_the_supervisor_says_so() {
     // Wait until the system runs and control has a pid, then kill control from outside.
     let mut control_pid = None;
     let found = wait_for(Duration::from_secs(60), || {
-        let Ok(text) = std::fs::read_to_string(&status) else {
-            return false;
-        };
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        let Ok(v) = servo_supervisor::status::query(&prefix, "test", Duration::from_secs(2)) else {
             return false;
         };
         // Past a few histogram intervals (1 s each), so the crash has logs to leave behind.
-        if v["tick"].as_u64().unwrap_or(0) < 150 {
+        if v.tick < 150 {
             return false;
         }
-        control_pid = v["processes"][0]["pid"].as_u64();
+        control_pid = v.pid_of("control");
         control_pid.is_some()
     });
     assert!(found, "the system did not start within 60 s");

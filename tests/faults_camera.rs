@@ -169,18 +169,16 @@ fn the_camera_killed_is_restarted_and_control_holds_meanwhile() {
     let mut demo = RunningDemo::start(&cfg, tag, "10", &out);
     let s = demo
         .status_when(Duration::from_secs(60), |v| {
-            v["tick"].as_u64().unwrap_or(0) >= 80
-                && RunningDemo::pid_of(v, "camera").is_some()
-                && v["pose_samples"].as_u64().unwrap_or(0) > 100
+            v.tick >= 80 && RunningDemo::pid_of(v, "camera").is_some() && v.pose_samples > 100
         })
         .expect("the system did not start servoing within 60 s");
     let camera = RunningDemo::pid_of(&s, "camera").unwrap();
-    let samples = s["pose_samples"].as_u64().unwrap();
+    let samples = s.pose_samples;
     demo.signal(camera, libc::SIGKILL);
     // A new camera, and poses from it.
     demo.status_when(Duration::from_secs(30), |v| {
         RunningDemo::pid_of(v, "camera").is_some_and(|p| p != camera)
-            && v["pose_samples"].as_u64().unwrap_or(0) > samples + 100
+            && v.pose_samples > samples + 100
     })
     .expect("no poses from a restarted camera within 30 s");
     let o = demo.wait(Duration::from_secs(90));

@@ -1,6 +1,6 @@
 //! Shared by the fault-injection tests (included with `#[path]`, not a test of its own): a
 //! running `servo demo` that is stopped cleanly when the test ends (even when it fails), the
-//! supervisor's `status.json`, readers for `telemetry.csv` and the simulator's tick record, and
+//! supervisor's status (asked over its command channel), readers for `telemetry.csv` and the simulator's tick record, and
 //! the judgements of missed replies the fault tests share.
 #![allow(dead_code)]
 
@@ -11,6 +11,7 @@ use std::{
 };
 
 use servo_integration::{binary, wait_for};
+use servo_supervisor::SystemStatus;
 
 /// A `servo demo` running in the background. Dropping it sends SIGCONT to anything the test
 /// stopped and SIGTERM to the supervisor (which ends ALTER and stops its processes).
@@ -18,7 +19,8 @@ use servo_integration::{binary, wait_for};
 pub struct RunningDemo {
     child: Option<Child>,
     pub out: PathBuf,
-    pub status: PathBuf,
+    /// The demo's service prefix, for its command channel.
+    pub prefix: String,
     /// Pids the test sent SIGSTOP to.
     pub stopped: Vec<i32>,
 }
@@ -27,10 +29,6 @@ impl RunningDemo {
     /// Starts `servo demo --duration seconds` on `cfg` (made by `servo_integration::config_file` with `tag`).
     pub fn start(cfg: &Path, tag: &str, seconds: &str, out: &Path) -> Self {
         let prefix = format!("t{}-{tag}", std::process::id());
-        let status = std::env::temp_dir()
-            .join("servo")
-            .join(&prefix)
-            .join("status.json");
         let child = Command::new(binary("servo"))
             .args(["demo", "--duration", seconds, "--config"])
             .arg(cfg)
@@ -43,7 +41,7 @@ impl RunningDemo {
         Self {
             child: Some(child),
             out: out.to_path_buf(),
-            status,
+            prefix,
             stopped: Vec::new(),
         }
     }
@@ -52,18 +50,17 @@ impl RunningDemo {
     pub fn status_when(
         &self,
         limit: Duration,
-        mut cond: impl FnMut(&serde_json::Value) -> bool,
-    ) -> Option<serde_json::Value> {
+        mut cond: impl FnMut(&SystemStatus) -> bool,
+    ) -> Option<SystemStatus> {
         let mut found = None;
         wait_for(limit, || {
-            let Ok(text) = std::fs::read_to_string(&self.status) else {
+            let Ok(s) =
+                servo_supervisor::status::query(&self.prefix, "test", Duration::from_secs(2))
+            else {
                 return false;
             };
-            let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
-                return false;
-            };
-            if cond(&v) {
-                found = Some(v);
+            if cond(&s) {
+                found = Some(s);
                 true
             } else {
                 false
@@ -73,13 +70,8 @@ impl RunningDemo {
     }
 
     /// The pid of process `name` in a status.
-    pub fn pid_of(status: &serde_json::Value, name: &str) -> Option<i32> {
-        status["processes"]
-            .as_array()?
-            .iter()
-            .find(|p| p["name"] == name)?["pid"]
-            .as_u64()
-            .map(|p| p as i32)
+    pub fn pid_of(status: &SystemStatus, name: &str) -> Option<i32> {
+        status.pid_of(name).map(|p| p as i32)
     }
 
     /// Sends `sig` to `pid` (a process of this demo).

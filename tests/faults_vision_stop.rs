@@ -33,23 +33,21 @@ fn vision_stopped_past_the_pose_timeout_holds_then_resumes() {
     // Running and servoing: past the desired step at 2 s.
     let s = demo
         .status_when(Duration::from_secs(60), |v| {
-            v["tick"].as_u64().unwrap_or(0) >= 120
-                && RunningDemo::pid_of(v, "vision").is_some()
-                && v["pose_samples"].as_u64().unwrap_or(0) > 100
+            v.tick >= 120 && RunningDemo::pid_of(v, "vision").is_some() && v.pose_samples > 100
         })
         .expect("the system did not start servoing within 60 s");
     let vision = RunningDemo::pid_of(&s, "vision").unwrap();
     demo.signal(vision, libc::SIGSTOP);
-    let stopped_at = s["tick"].as_u64().unwrap();
+    let stopped_at = s.tick;
     // Frozen for at least 1.1 s of ALTER ticks (about four pose timeouts).
     let ticks = (1.1 / 0.028) as u64;
     let s = demo
         .status_when(Duration::from_secs(30), |v| {
-            v["tick"].as_u64().unwrap_or(0) >= stopped_at + ticks + 36
+            v.tick >= stopped_at + ticks + 36
         })
         .expect("ALTER ticks stopped while vision was frozen");
     demo.signal(vision, libc::SIGCONT);
-    let resumed_at = s["tick"].as_u64().unwrap();
+    let resumed_at = s.tick;
     let o = demo.wait(Duration::from_secs(90));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "servo demo failed:\n{stderr}");

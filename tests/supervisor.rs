@@ -13,8 +13,9 @@ use servo_integration::{
     ONE_AT_A_TIME, binary, config_file, run_with_timeout, tolerant_miss_policy, wait_for,
 };
 use servo_report::EndedBy;
+use servo_supervisor::SystemStatus;
 
-fn status(cfg: &std::path::Path) -> Option<serde_json::Value> {
+fn status(cfg: &std::path::Path) -> Option<SystemStatus> {
     let o = Command::new(binary("servo"))
         .args(["status", "--json", "--config"])
         .arg(cfg)
@@ -26,12 +27,8 @@ fn status(cfg: &std::path::Path) -> Option<serde_json::Value> {
     serde_json::from_slice(&o.stdout).ok()
 }
 
-fn vision_pid(s: &serde_json::Value) -> Option<u64> {
-    s["processes"]
-        .as_array()?
-        .iter()
-        .find(|p| p["name"] == "vision")?["pid"]
-        .as_u64()
+fn vision_pid(s: &SystemStatus) -> Option<u32> {
+    s.pid_of("vision")
 }
 
 #[test]
@@ -62,7 +59,7 @@ fn restart_vision_while_servoing_then_stop_cleanly() {
     let mut first = None;
     assert!(
         wait_for(Duration::from_secs(60), || {
-            first = status(&cfg).filter(|s| s["tick"].as_u64().unwrap_or(0) > 100);
+            first = status(&cfg).filter(|s| s.tick > 100);
             first.is_some()
         }),
         "the system did not come up within 60 s"
@@ -88,13 +85,10 @@ fn restart_vision_while_servoing_then_stop_cleanly() {
         "vision was not replaced"
     );
     // Poses flow again from the new process: the pose count keeps growing.
-    let before = status(&cfg).unwrap()["pose_samples"].as_u64().unwrap();
+    let before = status(&cfg).unwrap().pose_samples;
     assert!(
-        wait_for(Duration::from_secs(30), || status(&cfg).is_some_and(|s| s
-            ["pose_samples"]
-            .as_u64()
-            .unwrap_or(0)
-            > before + 50)),
+        wait_for(Duration::from_secs(30), || status(&cfg)
+            .is_some_and(|s| s.pose_samples > before + 50)),
         "no poses after the restart"
     );
     // Only vision and camera may be restarted.
@@ -107,18 +101,58 @@ fn restart_vision_while_servoing_then_stop_cleanly() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("only `vision`"));
 
-    // Arming is refused, with its reason, until control has a disarmed state.
-    let o = run_with_timeout(
-        Command::new(binary("servo"))
-            .args(["arm", "--config"])
-            .arg(&cfg),
-        Duration::from_secs(30),
-    );
-    let said = String::from_utf8_lossy(&o.stdout);
-    assert!(!o.status.success(), "servo arm: {said}");
+    // Disarm, then arm again, through the command channel; control reports its state in
+    // telemetry, which the status carries.
+    let command = |verb: &str| {
+        let o = run_with_timeout(
+            Command::new(binary("servo"))
+                .args([verb, "--config"])
+                .arg(&cfg),
+            Duration::from_secs(30),
+        );
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stdout).to_string(),
+        )
+    };
     assert!(
-        said.contains("refused: control has no disarmed state"),
+        status(&cfg).is_some_and(|s| s.armed),
+        "armed from the start (automatic)"
+    );
+    let (ok, said) = command("disarm");
+    assert!(ok && said.contains("disarmed"), "servo disarm: {said}");
+    assert!(
+        wait_for(Duration::from_secs(30), || status(&cfg)
+            .is_some_and(|s| !s.armed)),
+        "control did not disarm"
+    );
+    // Arming needs the target in view: with vision stopped, it is refused and says why.
+    let vision = vision_pid(&status(&cfg).unwrap()).expect("a vision pid") as i32;
+    // SAFETY: kill(2) on the vision process of the system this test started.
+    unsafe { libc::kill(vision, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(1500));
+    let (ok, said) = command("arm");
+    // SAFETY: as above.
+    unsafe { libc::kill(vision, libc::SIGCONT) };
+    assert!(!ok, "servo arm with no target in view: {said}");
+    assert!(
+        said.contains("refused: the target is not in view"),
         "{said}"
+    );
+    let mut armed = (false, String::new());
+    assert!(
+        wait_for(Duration::from_secs(30), || {
+            armed = command("arm");
+            armed.0
+        }),
+        "servo arm was never accepted once vision was back: {}",
+        armed.1
+    );
+    assert!(armed.1.contains("fades in"), "{}", armed.1);
+    assert!(
+        wait_for(Duration::from_secs(30), || status(&cfg)
+            .is_some_and(|s| s.armed)),
+        "control did not arm"
     );
 
     // `servo stop`: ALTER ended by the host, everything stopped, nothing missed.
@@ -145,7 +179,9 @@ fn restart_vision_while_servoing_then_stop_cleanly() {
     let audit = std::fs::read_to_string(out.join("audit.log")).expect("audit.log");
     for line in [
         "command=restart-vision answer=accepted",
+        "command=disarm answer=accepted",
         "command=arm answer=refused",
+        "command=arm answer=accepted",
         "command=stop answer=accepted",
     ] {
         assert!(audit.contains(line), "no {line:?} in audit.log:\n{audit}");

@@ -4,23 +4,26 @@
 //! - [`discrete`]: the general discrete controller of equation (5), allocation-free.
 //! - [`design`]: the single-rate design model's plant, pole placement (`A P + B Q = D`), the Smith
 //!   predictor of equation (8), proportional control, closed-loop poles.
-//! - [`tracker`]: our object-motion estimator (Kalman filters on position, velocity and
+//! - [`object_motion`]: our object-motion estimator (Kalman filters on position, velocity and
 //!   acceleration of the world pose, with jump detection and adaptive process noise).
-//! - [`core`]: [`ControlCore`], section 4.1's six coordinates, one controller each, increments
+//! - [`six_axis`]: [`ControlCore`], section 4.1's six coordinates, one controller each, increments
 //!   spread over the 28 ms ticks; our tracking controller on the same interface.
 //! - [`sim`]: the design model, the multi-rate six-coordinate simulation, scenarios and metrics.
 //!
-//! The real-time process (`safety`, `rt_loop`, `main.rs`) is built on [`ControlCore`].
+//! The real-time process (`safety`, `arm_guard`, `arming`, `rt_loop`, `main.rs`) is built on
+//! [`ControlCore`].
 
-pub mod core;
+pub mod arm_guard;
+pub mod arming;
 pub mod design;
 pub mod discrete;
 pub mod error;
+pub mod object_motion;
 pub mod poly;
 pub mod rt_loop;
 pub mod safety;
 pub mod sim;
-pub mod tracker;
+pub mod six_axis;
 
-pub use core::{ControlCore, CoreStatus, Correction, Law};
 pub use error::ControlError;
+pub use six_axis::{ControlCore, CoreStatus, Law, WorldCorrection};

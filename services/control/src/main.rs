@@ -25,16 +25,17 @@ use std::{
 
 use anyhow::{Context, bail};
 use clap::Parser;
-use servo_config::SystemConfig;
+use servo_config::{SystemConfig, control::Arming, link::AlterStart};
 use servo_control::{
-    ControlCore, Correction,
-    rt_loop::{AlterLink, LinkEvent, RtCounters, RtLoop, RtMetrics, RtParts},
+    ControlCore, WorldCorrection,
+    arming::ArmRequest,
+    rt_loop::{AlterLink, LinkInput, RtCounters, RtLoop, RtMetrics, RtParts},
 };
 use servo_geometry::Transform;
 use servo_latency::{LatencyLogBuilder, MetricSpec};
 use servo_link::{Event, alter::STATUS_PREV_MISSED, driver::HostDriver};
 use servo_messages::{ControlTelemetryV1, PoseSampleV1, ipc};
-use servo_report::EndedBy;
+use servo_report::{AlterEnd, EndedBy, LatencyMetric};
 use servo_rt::monotonic_ns;
 
 #[derive(Debug, Parser)]
@@ -74,27 +75,27 @@ struct DriverLink {
 }
 
 impl AlterLink for DriverLink {
-    fn poll(&mut self, deadline_ns: u64) -> LinkEvent {
+    fn poll(&mut self, deadline_ns: u64) -> LinkInput {
         match self.driver.poll(deadline_ns) {
             Ok(Event::Request {
                 tick,
                 status,
                 received_ns,
                 ..
-            }) => LinkEvent::Request {
+            }) => LinkInput::Request {
                 tick,
                 received_ns,
                 late: status & STATUS_PREV_MISSED != 0,
             },
-            Ok(Event::AlterEnded { code }) => LinkEvent::AlterEnded { code },
-            Ok(Event::LinkRestarted) => LinkEvent::LinkLost,
-            Ok(Event::Idle) => LinkEvent::Idle,
-            Ok(_) => LinkEvent::Other,
-            Err(_) => LinkEvent::LinkLost,
+            Ok(Event::AlterEnded { code }) => LinkInput::AlterEnded { code },
+            Ok(Event::LinkRestarted) => LinkInput::LinkLost,
+            Ok(Event::Idle) => LinkInput::Idle,
+            Ok(_) => LinkInput::Other,
+            Err(_) => LinkInput::LinkLost,
         }
     }
 
-    fn reply(&mut self, tick: u16, c: &Correction) -> bool {
+    fn reply(&mut self, tick: u16, c: &WorldCorrection) -> bool {
         let lc = servo_link::correction::Correction {
             translation_m: [c.translation.x, c.translation.y, c.translation.z],
             rotation_rad: [c.rotation.x, c.rotation.y, c.rotation.z],
@@ -112,6 +113,58 @@ impl AlterLink for DriverLink {
             }
         }
     }
+}
+
+/// With `link.profile.start = "terminal-command"`: waits for the link, asks `WHERE` on the
+/// terminal channel and turns the joint angles of the answer into the gripper's pose with the
+/// PUMA 560's forward kinematics. Before ALTER starts, so it may allocate and wait.
+fn read_start_pose(
+    driver: &mut HostDriver,
+    profile: &servo_config::link::AlterProfile,
+    within: Duration,
+) -> anyhow::Result<Transform> {
+    let until = monotonic_ns() + within.as_nanos() as u64;
+    let mut asked = false;
+    let mut text: Vec<u8> = Vec::with_capacity(1024);
+    let mut chunk = [0u8; 256];
+    while monotonic_ns() < until {
+        let event = driver
+            .poll((monotonic_ns() + 20_000_000).min(until))
+            .map_err(|e| anyhow::anyhow!("the link, waiting for the answer to WHERE: {e}"))?;
+        let up =
+            matches!(event, Event::LinkUp) || driver.state().link == servo_link::LinkState::Running;
+        if up && !asked {
+            driver
+                .send_terminal(b"WHERE\r")
+                .map_err(|e| anyhow::anyhow!("sending WHERE: {e}"))?;
+            asked = true;
+        }
+        loop {
+            let n = driver.read_terminal(&mut chunk);
+            if n == 0 {
+                break;
+            }
+            text.extend_from_slice(&chunk[..n]);
+        }
+        if let Some(r) = servo_link::where_answer::parse(&text, profile.where_answer) {
+            let q = r.joints_deg.map(f64::to_radians);
+            eprintln!(
+                "servo-control: the arm's start pose from WHERE: joints {:?} degrees",
+                r.joints_deg
+            );
+            return Ok(servo_kinematics::fk(&q));
+        }
+    }
+    bail!(
+        "no answer to WHERE within {:.0} s ({}; received {:?}): the start pose is unknown, ALTER not started",
+        within.as_secs_f64(),
+        if asked {
+            "asked"
+        } else {
+            "the link never came up"
+        },
+        String::from_utf8_lossy(&text)
+    )
 }
 
 fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -151,17 +204,18 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         .write_to(&out_dir)
         .interval(Duration::from_secs_f64(cfg.logging.hlog_interval_s))
         .ring_capacity(1 << 16)
+        .rotate(cfg.logging.rotate.policy())
         .comment(format!(
             "servo-control {} on {}",
             env!("CARGO_PKG_VERSION"),
             cfg.system.name
         ));
     let metrics = RtMetrics {
-        reply: lb.metric(MetricSpec::latency_ns("reply"))?,
-        tick_jitter: lb.metric(MetricSpec::latency_ns("tick_jitter"))?,
-        pose_age: lb.metric(MetricSpec::latency_ns("pose_age"))?,
-        vision: lb.metric(MetricSpec::latency_ns("vision"))?,
-        frame_transport: lb.metric(MetricSpec::latency_ns("frame_transport"))?,
+        reply: lb.metric(MetricSpec::latency_ns(LatencyMetric::Reply.name()))?,
+        tick_jitter: lb.metric(MetricSpec::latency_ns(LatencyMetric::TickJitter.name()))?,
+        pose_age: lb.metric(MetricSpec::latency_ns(LatencyMetric::PoseAge.name()))?,
+        vision: lb.metric(MetricSpec::latency_ns(LatencyMetric::Vision.name()))?,
+        frame_transport: lb.metric(MetricSpec::latency_ns(LatencyMetric::FrameTransport.name()))?,
     };
     let sink = lb.sink();
     let logger = lb.build()?.spawn()?;
@@ -174,24 +228,53 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     // The IPC thread: it also gives the arm's start pose when valii-sim publishes it.
     let (start_tx, start_rx) = mpsc::channel::<Option<Transform>>();
     let ipc_stop = Arc::new(AtomicBool::new(false));
+    // Control starts disarmed unless its configuration arms it as ALTER starts.
+    let arm_request = Arc::new(ArmRequest::new(cfg.control.arming == Arming::Automatic));
+    let rt_arm = Arc::clone(&arm_request);
     let ipc = {
         let prefix = prefix.clone();
+        let arm_request = Arc::clone(&arm_request);
         let ipc_stop = Arc::clone(&ipc_stop);
-        let csv_path = cfg.logging.telemetry.then(|| out_dir.join("telemetry.csv"));
+        let csv_path = cfg
+            .logging
+            .telemetry_csv
+            .then(|| (out_dir.join("telemetry.csv"), cfg.logging.rotate.policy()));
         let wait = Duration::from_secs_f64(args.robot_state_wait_s);
         thread::Builder::new()
             .name("control-ipc".into())
             .spawn(move || {
                 ipc_thread(
-                    &prefix, pose_in, tele_rx, csv_path, start_tx, wait, &ipc_stop,
+                    IpcParts {
+                        prefix,
+                        pose_in,
+                        tele_rx,
+                        csv_path,
+                        start_tx,
+                        robot_wait: wait,
+                        arm_request,
+                    },
+                    &ipc_stop,
                 )
             })
             .context("starting the IPC thread")?
     };
     let w_h_g0 = match start_rx.recv_timeout(Duration::from_secs_f64(args.robot_state_wait_s + 5.0))
     {
-        Ok(Some(h)) => h,
-        _ => {
+        Ok(Some(h)) => Some(h),
+        _ => None,
+    };
+    let from_where = cfg.link.profile.start == AlterStart::TerminalCommand;
+    let start_known = w_h_g0.is_some() || from_where;
+    let w_h_g0 = match w_h_g0 {
+        Some(h) => h,
+        // Read from the controller once the link is up (in the real-time thread, below).
+        None if from_where => Transform::identity(),
+        // On a real port nothing may rest on a guessed start pose.
+        None if cfg.real_port() => bail!(
+            "no arm pose on {prefix}/robot_state within {:.0} s: on a real VAL II the start pose must be read before ALTER; set link.profile.start = \"terminal-command\" so control reads it with WHERE. Refusing to start ALTER",
+            args.robot_state_wait_s + 5.0
+        ),
+        None => {
             eprintln!(
                 "servo-control: warning: no arm pose on {prefix}/robot_state; assuming the gripper axes are the world axes"
             );
@@ -219,7 +302,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             // Open the link only once memory is locked and the thread is real-time: ALTER starts
             // as soon as the link is up, and the first request must find us ready.
-            let driver = match HostDriver::open(&port, &rt_cfg.link.profile) {
+            let mut driver = match HostDriver::open(&port, &rt_cfg.link.profile) {
                 Ok(d) => d,
                 Err(e) => {
                     let _ = report_tx.send((
@@ -229,6 +312,18 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                     return None;
                 }
             };
+            // The start pose from the controller itself, when the profile starts ALTER by a
+            // terminal command: WHERE first, then ALTER.
+            let mut w_h_g0 = w_h_g0;
+            if from_where {
+                match read_start_pose(&mut driver, &rt_cfg.link.profile, Duration::from_secs(10)) {
+                    Ok(h) => w_h_g0 = h,
+                    Err(e) => {
+                        let _ = report_tx.send((report, Err(format!("{e:#}"))));
+                        return None;
+                    }
+                }
+            }
             let _ = report_tx.send((report, Ok(())));
             let parts = RtParts {
                 link: DriverLink { driver },
@@ -240,11 +335,15 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                 counters: rt_counters,
                 stop: rt_stop,
                 w_h_g0,
+                arm_request: rt_arm,
                 epoch_ns,
             };
             let mut lp = RtLoop::new(&rt_cfg, parts);
+            if from_where && lp.link_mut().driver.send_terminal(b"ALTER\r").is_err() {
+                eprintln!("servo-control: the ALTER command could not be sent");
+            }
             let code = lp.run(monotonic_ns);
-            Some((code, lp.link().driver.counters()))
+            Some((code, lp.link().driver.counters(), lp.arm_margins()))
         })
         .context("starting the real-time thread")?;
     let report = report_rx
@@ -287,7 +386,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => bail!("real-time setup refused and processes.control.on_refused = \"stop\""),
         Some(c) => c,
     };
-    let (code, link) = code;
+    let (code, link, margins) = code;
     let c = &counters;
     let get = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
     let link = servo_report::HostLinkCounters {
@@ -315,10 +414,10 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         data_received: link.link.data_received,
     };
     let control_summary = servo_report::ControlSummary {
-        alter_end_code: code,
+        alter_end_code: code.code(),
         alter_ended_by: if stop.load(Ordering::Relaxed) {
             EndedBy::Host
-        } else if code == 0 {
+        } else if code == AlterEnd::Clean {
             EndedBy::Controller
         } else {
             EndedBy::Error
@@ -341,7 +440,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         latency_ns: summary
             .metrics
             .iter()
-            .map(|m| {
+            .filter_map(|m| {
                 let s = servo_report::LatencyStats {
                     count: m.count,
                     min: m.min,
@@ -352,9 +451,35 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                     max: m.max,
                     clamped: m.clamped,
                 };
-                (m.name.clone(), s)
+                Some((LatencyMetric::from_name(&m.name)?, s))
             })
             .collect(),
+        safety: servo_report::SafetyCounters {
+            armed_ticks: get(&c.armed_ticks),
+            change_limited_ticks: get(&c.change_limited),
+            holds: servo_report::Holds {
+                workspace: get(&c.cut_workspace),
+                orientation: get(&c.cut_orientation),
+                joint_limit: get(&c.cut_joint_limit),
+                singularity: get(&c.cut_singularity),
+                pose_timeout: get(&c.holding_ticks),
+                outlier: get(&c.outliers),
+            },
+            min_joint_margin_deg: margins.map(|m| m.min_joint_margin_deg),
+            min_abs_theta5_deg: margins.map(|m| m.min_abs_theta5_deg),
+        },
+        arm_pose: servo_report::ArmPose {
+            source: if from_where {
+                servo_report::ArmPoseSource::Controller
+            } else if start_known {
+                servo_report::ArmPoseSource::Simulator
+            } else {
+                servo_report::ArmPoseSource::None
+            },
+            readings: u64::from(start_known),
+            drift_mm_max: None,
+            drift_deg_max: None,
+        },
         rt: servo_report::RtState {
             mlocked,
             sched_fifo: fifo,
@@ -365,7 +490,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     servo_report::write_json(&out_dir.join("control-summary.json"), &control_summary)
         .with_context(|| format!("writing {}", out_dir.join("control-summary.json").display()))?;
     eprintln!(
-        "servo-control: ALTER ended (code {code}); {} requests, {} replies, {} missed; summary in {}",
+        "servo-control: ALTER ended ({code:?}); {} requests, {} replies, {} missed; summary in {}",
         get(&c.requests),
         get(&c.replies),
         get(&c.missed_replies),
@@ -374,15 +499,29 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn ipc_thread(
-    prefix: &str,
-    mut pose_in: triple_buffer::Input<PoseSampleV1>,
-    mut tele_rx: rtrb::Consumer<ControlTelemetryV1>,
-    csv_path: Option<PathBuf>,
+/// What the IPC thread is handed.
+struct IpcParts {
+    prefix: String,
+    pose_in: triple_buffer::Input<PoseSampleV1>,
+    tele_rx: rtrb::Consumer<ControlTelemetryV1>,
+    /// `telemetry.csv` and its rotation, when written.
+    csv_path: Option<(PathBuf, servo_rotate::Policy)>,
     start_tx: mpsc::Sender<Option<Transform>>,
     robot_wait: Duration,
-    stop: &AtomicBool,
-) -> anyhow::Result<()> {
+    arm_request: Arc<ArmRequest>,
+}
+
+fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
+    let IpcParts {
+        prefix,
+        mut pose_in,
+        mut tele_rx,
+        csv_path,
+        start_tx,
+        robot_wait,
+        arm_request,
+    } = parts;
+    let prefix = prefix.as_str();
     let mut run = || -> anyhow::Result<()> {
         let node = ipc::node("control")?;
         let poses = ipc::poses(&node, prefix)?;
@@ -400,6 +539,11 @@ fn ipc_thread(
             .create()
             .map_err(|e| ipc::IpcError::new(prefix, "robot-state subscriber", e))?;
         let _ = ipc::events(&node, prefix, ipc::names::TELEMETRY)?;
+        // The operator's `servo arm` / `servo disarm`, through the supervisor.
+        let arming = ipc::arming(&node, prefix)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| ipc::IpcError::new(prefix, "arming subscriber", e))?;
 
         // The arm's start pose, when a simulator publishes it.
         let until = Instant::now() + robot_wait;
@@ -419,9 +563,10 @@ fn ipc_thread(
 
         let mut csv = match &csv_path {
             // Columns: `servo_report::TelemetryRow`, the one definition its readers share.
-            Some(p) => Some(servo_report::TelemetryWriter::new(
-                std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?,
-            )),
+            Some((p, rotate)) => Some(
+                servo_report::TelemetryWriter::create(p, *rotate)
+                    .with_context(|| format!("creating {}", p.display()))?,
+            ),
             None => None,
         };
         let mut last_flush = Instant::now();
@@ -437,6 +582,20 @@ fn ipc_thread(
             }
             if let Some(s) = newest {
                 pose_in.write(s);
+            }
+            while let Some(a) = arming
+                .receive()
+                .map_err(|e| ipc::IpcError::new(prefix, "arming receive", e))?
+            {
+                let armed = a.armed != 0;
+                if armed != arm_request.armed() {
+                    eprintln!(
+                        "servo-control: {} (request {})",
+                        if armed { "arming" } else { "disarming" },
+                        a.sequence
+                    );
+                }
+                arm_request.set(armed);
             }
             while let Ok(t) = tele_rx.pop() {
                 let _ = tele_pub.send_copy(t);

@@ -20,16 +20,19 @@ use servo_config::SystemConfig;
 use servo_geometry::Transform;
 use servo_latency::{MetricId, SampleSink};
 use servo_messages::{ControlTelemetryV1, PoseSampleV1, PoseV1, telemetry_flags};
+use servo_report::AlterEnd;
 use servo_scenario::Scenario;
 
 use crate::{
-    ControlCore, Correction,
-    safety::{GateVerdict, Limits, PoseGate},
+    ControlCore, WorldCorrection,
+    arm_guard::{ArmGuard, ArmLimit, ArmMargins},
+    arming::{ArmRequest, Fade},
+    safety::{GateVerdict, PoseGate, SafetyLimits},
 };
 
 /// What the link reported, as the loop needs it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LinkEvent {
+pub enum LinkInput {
     /// Nothing before the deadline.
     Idle,
     /// An ALTER request for `tick`; `late` when the controller flags the previous reply as late
@@ -50,9 +53,9 @@ pub enum LinkEvent {
 /// The serial side, as the loop sees it: a driver that never allocates.
 pub trait AlterLink {
     /// Waits for the next event until `deadline_ns` (CLOCK_MONOTONIC).
-    fn poll(&mut self, deadline_ns: u64) -> LinkEvent;
+    fn poll(&mut self, deadline_ns: u64) -> LinkInput;
     /// Sends the correction for `tick`; false when it could not be written.
-    fn reply(&mut self, tick: u16, c: &Correction) -> bool;
+    fn reply(&mut self, tick: u16, c: &WorldCorrection) -> bool;
     /// Ends ALTER.
     fn end_alter(&mut self);
 }
@@ -74,10 +77,17 @@ pub struct RtCounters {
     /// Largest correction sent, micrometres and micro-radians.
     pub max_step_um: AtomicU64,
     pub max_step_urad: AtomicU64,
-    /// 0 running, else the ALT_ERR code + 1, or u64::MAX when the link was lost.
-    pub alter_end: AtomicU64,
     /// 1 when the link was declared lost because no request came for the silence limit.
     pub link_silent: AtomicU64,
+    /// Ticks with some share of the correction armed.
+    pub armed_ticks: AtomicU64,
+    /// Ticks whose correction's change from the last tick was limited.
+    pub change_limited: AtomicU64,
+    /// Ticks whose correction was cut, per reason.
+    pub cut_workspace: AtomicU64,
+    pub cut_orientation: AtomicU64,
+    pub cut_joint_limit: AtomicU64,
+    pub cut_singularity: AtomicU64,
 }
 
 /// The metrics the loop records (ids in the latency logger).
@@ -104,7 +114,10 @@ const ARM_LAG_NS: u64 = 8_000_000;
 pub struct RtLoop<L: AlterLink> {
     link: L,
     core: ControlCore,
-    limits: Limits,
+    limits: SafetyLimits,
+    guard: ArmGuard,
+    arm_request: Arc<ArmRequest>,
+    fade: Fade,
     gate: PoseGate,
     poses: triple_buffer::Output<PoseSampleV1>,
     telemetry: rtrb::Producer<ControlTelemetryV1>,
@@ -121,7 +134,8 @@ pub struct RtLoop<L: AlterLink> {
     w_h_g: Transform,
     history: [(u64, Transform); HISTORY],
     history_next: usize,
-    last_sample: (u32, u64),
+    /// The (source, sequence) of the last pose sample taken (none yet: `None`).
+    last_sample: Option<(u32, u64)>,
     last_pose_ns: u64,
     last_request_ns: u64,
     last_error: [f64; 6],
@@ -157,6 +171,8 @@ pub struct RtParts<L: AlterLink> {
     pub stop: Arc<AtomicBool>,
     /// The gripper's pose when ALTER starts, `W_H_G`.
     pub w_h_g0: Transform,
+    /// The operator's arming request (set by the IPC thread).
+    pub arm_request: Arc<ArmRequest>,
     /// The run's epoch (desired-pose steps are timed from it).
     pub epoch_ns: u64,
 }
@@ -176,7 +192,10 @@ impl<L: AlterLink> RtLoop<L> {
         Self {
             link: parts.link,
             core: parts.core,
-            limits: Limits::new(&cfg.safety),
+            limits: SafetyLimits::new(&cfg.safety),
+            guard: ArmGuard::new(&cfg.safety, &parts.w_h_g0),
+            arm_request: parts.arm_request,
+            fade: Fade::new(cfg.safety.ramp_in_s, cfg.link.profile.tick_ms * 1e-3),
             gate: PoseGate::new(&cfg.safety),
             poses: parts.poses,
             telemetry: parts.telemetry,
@@ -195,7 +214,7 @@ impl<L: AlterLink> RtLoop<L> {
             w_h_g: parts.w_h_g0,
             history: [(0, parts.w_h_g0); HISTORY],
             history_next: 0,
-            last_sample: (u32::MAX, u64::MAX),
+            last_sample: None,
             last_pose_ns: 0,
             last_request_ns: 0,
             last_error: [0.0; 6],
@@ -212,9 +231,20 @@ impl<L: AlterLink> RtLoop<L> {
         &self.link
     }
 
+    /// The link, to start ALTER on it before the loop runs.
+    pub fn link_mut(&mut self) -> &mut L {
+        &mut self.link
+    }
+
     /// The gripper's set point as the loop models it (start pose plus the corrections sent).
     pub fn gripper_pose(&self) -> Transform {
         self.w_h_g
+    }
+
+    /// The smallest joint-limit margin and `|theta5|` of the set points sent; `None` when the
+    /// start pose had no joint solution and the arm's limits were not checked.
+    pub fn arm_margins(&self) -> Option<ArmMargins> {
+        self.guard.active().then(|| self.guard.margins_seen())
     }
 
     /// Where the arm really was at `t_ns`: the history holds each set point with the time it
@@ -232,46 +262,41 @@ impl<L: AlterLink> RtLoop<L> {
         best.1
     }
 
-    /// Runs until `stop` is set or ALTER ends; ends ALTER on the way out. Returns the end code
-    /// (0 clean, else the ALT_ERR code, or u16::MAX when the link was lost).
-    pub fn run(&mut self, now_ns: impl Fn() -> u64) -> u16 {
-        let mut end_code = 0u16;
+    /// Runs until `stop` is set or ALTER ends; ends ALTER on the way out. Returns how ALTER
+    /// ended (clean also when `stop` ended it).
+    pub fn run(&mut self, now_ns: impl Fn() -> u64) -> AlterEnd {
+        let mut end = AlterEnd::Clean;
         while !self.stop.load(Ordering::Relaxed) {
             let deadline = now_ns() + 50_000_000;
             match self.link.poll(deadline) {
-                LinkEvent::Request {
+                LinkInput::Request {
                     tick,
                     received_ns,
                     late,
                 } => self.on_request(tick, received_ns, late, &now_ns),
-                LinkEvent::AlterEnded { code } => {
-                    end_code = code;
-                    self.counters
-                        .alter_end
-                        .store(code as u64 + 1, Ordering::Relaxed);
+                LinkInput::AlterEnded { code } => {
+                    end = AlterEnd::from_code(code);
                     break;
                 }
-                LinkEvent::LinkLost => {
-                    end_code = u16::MAX;
-                    self.counters.alter_end.store(u64::MAX, Ordering::Relaxed);
+                LinkInput::LinkLost => {
+                    end = AlterEnd::Lost;
                     break;
                 }
-                LinkEvent::Idle | LinkEvent::Other => {
+                LinkInput::Idle | LinkInput::Other => {
                     // A line that stays silent after ALTER began (a dead peer, a link that
                     // cannot recover) is a lost link: report it rather than wait for ever.
                     if self.last_request_ns != 0
                         && now_ns().saturating_sub(self.last_request_ns) > self.silence_limit_ns
                     {
                         self.counters.link_silent.store(1, Ordering::Relaxed);
-                        end_code = u16::MAX;
-                        self.counters.alter_end.store(u64::MAX, Ordering::Relaxed);
+                        end = AlterEnd::Lost;
                         break;
                     }
                 }
             }
         }
         self.link.end_alter();
-        end_code
+        end
     }
 
     fn on_request(&mut self, tick: u16, received_ns: u64, late: bool, now_ns: &impl Fn() -> u64) {
@@ -308,8 +333,8 @@ impl<L: AlterLink> RtLoop<L> {
         // The newest pose sample.
         let s = *self.poses.read();
         let mut pose_capture_ns = 0;
-        if (s.source_id, s.sequence) != self.last_sample && s.publish_ns != 0 {
-            self.last_sample = (s.source_id, s.sequence);
+        if Some((s.source_id, s.sequence)) != self.last_sample && s.publish_ns != 0 {
+            self.last_sample = Some((s.source_id, s.sequence));
             if s.is_ok() {
                 let c_h_o = s.c_h_o.to_transform();
                 match self.gate.check(&c_h_o, s.capture_ns) {
@@ -354,13 +379,46 @@ impl<L: AlterLink> RtLoop<L> {
             c.holding_ticks.fetch_add(1, Ordering::Relaxed);
         }
 
-        // The law, the limits, the reply.
+        // Arming: the share of the law's correction that reaches the arm. The law starts from
+        // the present when the share rises from zero.
+        let fade = self.fade.step(self.arm_request.armed());
+        if fade.started {
+            self.core.reset();
+        }
+        if fade.share > 0.0 {
+            flags |= telemetry_flags::ARMED;
+            c.armed_ticks.fetch_add(1, Ordering::Relaxed);
+        }
+
+        // The law, the limits, the arm's own limits, the reply.
         let arm_now = self.pose_at(received_ns);
         let raw = self.core.tick(now_s, &arm_now);
-        let (out, limited) = self.limits.limit(&raw, &self.w_h_g);
+        let asked = WorldCorrection {
+            translation: raw.translation * fade.share,
+            rotation: raw.rotation * fade.share,
+        };
+        let (out, limited) = self.limits.limit(&asked, &self.w_h_g);
         if limited.any() {
             flags |= telemetry_flags::CLIPPED;
             c.clipped.fetch_add(1, Ordering::Relaxed);
+        }
+        if limited.change_limited {
+            c.change_limited.fetch_add(1, Ordering::Relaxed);
+        }
+        if limited.workspace_clipped {
+            c.cut_workspace.fetch_add(1, Ordering::Relaxed);
+        }
+        let (out, arm_limit) = self.guard.bound(&out, &self.w_h_g);
+        if let Some(why) = arm_limit {
+            // What is sent is what the next tick's change is measured from.
+            self.limits.sent(&out);
+            flags |= telemetry_flags::ARM_LIMIT;
+            let counter = match why {
+                ArmLimit::JointLimit => &c.cut_joint_limit,
+                ArmLimit::Singularity => &c.cut_singularity,
+                ArmLimit::Orientation => &c.cut_orientation,
+            };
+            counter.fetch_add(1, Ordering::Relaxed);
         }
         let ok = self.link.reply(tick, &out);
         let reply_ns = now_ns();

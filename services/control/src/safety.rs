@@ -3,6 +3,8 @@
 //!
 //! - per-tick limits on translation and rotation (both scaled by one factor: the direction of
 //!   the six-vector is kept);
+//! - a limit on the change of the correction from one tick to the next (no jerk at the arm,
+//!   whatever the law asks: a step of the desired pose, a pose after a gap);
 //! - accumulated limits since ALTER began (per translation axis, and the total rotation angle);
 //! - a workspace box for the gripper position;
 //! - an outlier gate on pose samples: a pose that jumps further than the configured distance from
@@ -18,7 +20,7 @@ use nalgebra::Vector3;
 use servo_config::safety::SafetySection;
 use servo_geometry::{Transform, axis_angle};
 
-use crate::Correction;
+use crate::WorldCorrection;
 
 /// What the layer did to one correction.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -29,40 +31,53 @@ pub struct Limited {
     pub total_clipped: bool,
     /// Cut by the workspace box.
     pub workspace_clipped: bool,
+    /// Its change from the last tick's correction was limited.
+    pub change_limited: bool,
     /// Input was not finite: replaced by zero.
     pub non_finite: bool,
 }
 
 impl Limited {
     pub fn any(&self) -> bool {
-        self.step_clipped || self.total_clipped || self.workspace_clipped || self.non_finite
+        self.step_clipped
+            || self.total_clipped
+            || self.workspace_clipped
+            || self.change_limited
+            || self.non_finite
     }
 }
 
-/// Limits on corrections.
+/// SafetyLimits on corrections.
 #[derive(Debug, Clone)]
-pub struct Limits {
+pub struct SafetyLimits {
     max_step_m: f64,
     max_step_rad: f64,
     max_total_m: f64,
     max_total_rad: f64,
+    max_change_m: f64,
+    max_change_rad: f64,
     box_min: Vector3<f64>,
     box_max: Vector3<f64>,
     total_t: Vector3<f64>,
     total_r: nalgebra::UnitQuaternion<f64>,
+    /// The last correction let through.
+    last: WorldCorrection,
 }
 
-impl Limits {
+impl SafetyLimits {
     pub fn new(s: &SafetySection) -> Self {
         Self {
             max_step_m: s.max_step_mm * 1e-3,
             max_step_rad: s.max_step_deg.to_radians(),
             max_total_m: s.max_total_mm * 1e-3,
             max_total_rad: s.max_total_deg.to_radians(),
+            max_change_m: s.max_step_change_mm * 1e-3,
+            max_change_rad: s.max_step_change_deg.to_radians(),
             box_min: Vector3::from(s.workspace_min_m),
             box_max: Vector3::from(s.workspace_max_m),
             total_t: Vector3::zeros(),
             total_r: nalgebra::UnitQuaternion::identity(),
+            last: WorldCorrection::zero(),
         }
     }
 
@@ -81,6 +96,12 @@ impl Limits {
         (self.total_t, self.total_r.angle())
     }
 
+    /// Tell the layer what was sent after it (a later stage cut the correction), so the next
+    /// change is measured from that.
+    pub fn sent(&mut self, c: &WorldCorrection) {
+        self.last = *c;
+    }
+
     /// Forget the accumulated totals (a new ALTER session).
     pub fn reset_totals(&mut self) {
         self.total_t = Vector3::zeros();
@@ -88,13 +109,14 @@ impl Limits {
     }
 
     /// Bounds `c`, to be applied to the gripper at `w_h_g`, and accounts for it.
-    pub fn limit(&mut self, c: &Correction, w_h_g: &Transform) -> (Correction, Limited) {
+    pub fn limit(&mut self, c: &WorldCorrection, w_h_g: &Transform) -> (WorldCorrection, Limited) {
         let mut flags = Limited::default();
         let mut t = c.translation;
         let mut r = c.rotation;
         if !(t.iter().chain(r.iter()).all(|v| v.is_finite())) {
             flags.non_finite = true;
-            return (Correction::zero(), flags);
+            self.last = WorldCorrection::zero();
+            return (WorldCorrection::zero(), flags);
         }
         // Per tick: translation and rotation scaled by one factor, so that the step keeps the
         // direction of the commanded screw motion (scaling them apart bends the camera's path
@@ -108,6 +130,16 @@ impl Limits {
             t *= scale;
             r *= scale;
             flags.step_clipped = true;
+        }
+        // The change from the last tick's correction, again by one factor.
+        let (dt, dr) = (t - self.last.translation, r - self.last.rotation);
+        let k = (self.max_change_m / dt.norm().max(1e-300))
+            .min(self.max_change_rad / dr.norm().max(1e-300))
+            .min(1.0);
+        if k < 1.0 {
+            t = self.last.translation + dt * k;
+            r = self.last.rotation + dr * k;
+            flags.change_limited = true;
         }
         // Accumulated translation, per axis; and the workspace box.
         let p = w_h_g.translation.vector;
@@ -149,13 +181,12 @@ impl Limits {
         }
         self.total_t += t;
         self.total_r = axis_angle::from_vector(&r) * self.total_r;
-        (
-            Correction {
-                translation: t,
-                rotation: r,
-            },
-            flags,
-        )
+        let out = WorldCorrection {
+            translation: t,
+            rotation: r,
+        };
+        self.last = out;
+        (out, flags)
     }
 }
 
@@ -237,14 +268,49 @@ mod tests {
     use super::*;
     use servo_geometry::transform;
 
+    /// The defaults, with the totals of the embedded configuration and no limit on the change
+    /// between ticks (its own test below), so each test sees one limit at work.
     fn section() -> SafetySection {
-        SafetySection::default()
+        SafetySection {
+            max_total_mm: 200.0,
+            max_total_deg: 30.0,
+            max_step_change_mm: 1e3,
+            max_step_change_deg: 1e3,
+            ..SafetySection::default()
+        }
+    }
+
+    #[test]
+    fn the_change_between_ticks_is_limited_both_ways() {
+        let s = SafetySection {
+            max_total_mm: 200.0,
+            max_total_deg: 30.0,
+            ..SafetySection::default()
+        };
+        let mut l = SafetyLimits::new(&s);
+        let at = transform([0.3, 0.0, 0.5], [0.0; 3]);
+        let full = WorldCorrection {
+            translation: Vector3::new(0.002, 0.0, 0.0),
+            rotation: Vector3::zeros(),
+        };
+        // From rest, the 2 mm step comes in 0.5 mm per tick.
+        let mut sent = Vec::new();
+        for _ in 0..6 {
+            let (out, f) = l.limit(&full, &at);
+            sent.push((out.translation.x * 1e3, f.change_limited));
+        }
+        let mm: Vec<f64> = sent.iter().map(|(v, _)| (v * 1e6).round() / 1e6).collect();
+        assert_eq!(mm, [0.5, 1.0, 1.5, 2.0, 2.0, 2.0]);
+        assert!(sent[0].1 && sent[1].1 && !sent[4].1);
+        // And back to zero as gently.
+        let (out, f) = l.limit(&WorldCorrection::zero(), &at);
+        assert!(f.change_limited && (out.translation.x - 0.0015).abs() < 1e-12);
     }
 
     #[test]
     fn step_limit_scales_keeping_direction() {
-        let mut l = Limits::new(&section());
-        let c = Correction {
+        let mut l = SafetyLimits::new(&section());
+        let c = WorldCorrection {
             translation: Vector3::new(0.003, 0.004, 0.0),
             rotation: Vector3::new(0.0, 0.0, 0.005),
         };
@@ -262,8 +328,8 @@ mod tests {
 
     #[test]
     fn the_tighter_limit_sets_the_common_factor() {
-        let mut l = Limits::new(&section());
-        let c = Correction {
+        let mut l = SafetyLimits::new(&section());
+        let c = WorldCorrection {
             translation: Vector3::new(0.001, 0.0, 0.0),
             rotation: Vector3::new(0.0, 0.0, 2.0f64.to_radians()),
         };
@@ -281,9 +347,9 @@ mod tests {
     fn accumulated_limit_holds_per_axis() {
         let mut s = section();
         s.max_total_mm = 5.0;
-        let mut l = Limits::new(&s);
+        let mut l = SafetyLimits::new(&s);
         let w_h_g = transform([0.3, 0.0, 0.5], [0.0; 3]);
-        let c = Correction {
+        let c = WorldCorrection {
             translation: Vector3::new(0.002, 0.0, 0.0),
             rotation: Vector3::zeros(),
         };
@@ -293,7 +359,7 @@ mod tests {
         }
         assert!((moved - 0.005).abs() < 1e-12, "{moved}");
         // Moving back is allowed.
-        let back = Correction {
+        let back = WorldCorrection {
             translation: Vector3::new(-0.002, 0.0, 0.0),
             rotation: Vector3::zeros(),
         };
@@ -306,9 +372,9 @@ mod tests {
     fn accumulated_rotation_is_bounded() {
         let mut s = section();
         s.max_total_deg = 2.0;
-        let mut l = Limits::new(&s);
+        let mut l = SafetyLimits::new(&s);
         let w_h_g = transform([0.3, 0.0, 0.5], [0.0; 3]);
-        let c = Correction {
+        let c = WorldCorrection {
             translation: Vector3::zeros(),
             rotation: Vector3::new(0.0, 0.4f64.to_radians(), 0.0),
         };
@@ -327,9 +393,9 @@ mod tests {
     fn workspace_box_stops_motion_outwards_only() {
         let mut s = section();
         s.workspace_max_m = [0.301, 0.9, 1.2];
-        let mut l = Limits::new(&s);
+        let mut l = SafetyLimits::new(&s);
         let at = transform([0.3, 0.0, 0.5], [0.0; 3]);
-        let out_c = Correction {
+        let out_c = WorldCorrection {
             translation: Vector3::new(0.002, 0.0, 0.0),
             rotation: Vector3::zeros(),
         };
@@ -340,7 +406,7 @@ mod tests {
             "{}",
             o.translation.x
         );
-        let in_c = Correction {
+        let in_c = WorldCorrection {
             translation: Vector3::new(-0.002, 0.0, 0.0),
             rotation: Vector3::zeros(),
         };
@@ -351,14 +417,14 @@ mod tests {
 
     #[test]
     fn non_finite_gives_zero() {
-        let mut l = Limits::new(&section());
-        let c = Correction {
+        let mut l = SafetyLimits::new(&section());
+        let c = WorldCorrection {
             translation: Vector3::new(f64::NAN, 0.0, 0.0),
             rotation: Vector3::zeros(),
         };
         let (o, f) = l.limit(&c, &transform([0.0; 3], [0.0; 3]));
         assert!(f.non_finite);
-        assert_eq!(o, Correction::zero());
+        assert_eq!(o, WorldCorrection::zero());
     }
 
     #[test]

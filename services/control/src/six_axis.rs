@@ -27,7 +27,7 @@ use crate::{
     ControlError,
     design::{self, Plant, TransferFunction},
     discrete::DiscreteController,
-    tracker::ObjectTracker,
+    object_motion::ObjectTracker,
 };
 
 /// Largest number of not-yet-visible corrections the core remembers.
@@ -36,14 +36,14 @@ pub const MAX_PENDING: usize = 8;
 /// One tick's correction, world axes, applied about the gripper's origin:
 /// `p' = p + translation`, `R' = exp(rotation) R`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Correction {
+pub struct WorldCorrection {
     /// Metres.
     pub translation: Vector3<f64>,
     /// Rotation vector, radians.
     pub rotation: Vector3<f64>,
 }
 
-impl Correction {
+impl WorldCorrection {
     /// No motion.
     pub fn zero() -> Self {
         Self::default()
@@ -301,7 +301,7 @@ impl ControlCore {
     }
 
     /// One tick: the correction to send now, given the gripper's reported world pose.
-    pub fn tick(&mut self, now_s: f64, w_h_g_now: &Transform) -> Correction {
+    pub fn tick(&mut self, now_s: f64, w_h_g_now: &Transform) -> WorldCorrection {
         let raw = if now_s.is_finite() && finite_pose(w_h_g_now) {
             self.raw_tick(now_s, w_h_g_now)
         } else {
@@ -320,7 +320,7 @@ impl ControlCore {
         }
         self.pending[self.pending_next] = out;
         self.pending_next = (self.pending_next + 1) % MAX_PENDING;
-        Correction::from_vector(&out)
+        WorldCorrection::from_vector(&out)
     }
 
     fn raw_tick(&mut self, now_s: f64, w_h_g_now: &Transform) -> Vector6<f64> {
@@ -334,7 +334,7 @@ impl ControlCore {
                 let mut c = *w_h_g_now;
                 for k in 0..t.pending_ticks {
                     let idx = (self.pending_next + MAX_PENDING - t.pending_ticks + k) % MAX_PENDING;
-                    c = Correction::from_vector(&self.pending[idx]).apply(&c);
+                    c = WorldCorrection::from_vector(&self.pending[idx]).apply(&c);
                 }
                 let target = |time: f64| t.tracker.predict(time) * self.h_d.inverse() * self.c_h_g;
                 let g1 = target(now_s + t.lead_s);
@@ -431,7 +431,7 @@ mod tests {
         (w_h_g, w_h_o)
     }
 
-    fn run(core: &mut ControlCore, ticks: usize, dx: f64) -> (Transform, Vec<Correction>) {
+    fn run(core: &mut ControlCore, ticks: usize, dx: f64) -> (Transform, Vec<WorldCorrection>) {
         let (mut w_h_g, w_h_o) = scene(core, dx);
         let mut out = Vec::with_capacity(ticks);
         for j in 0..ticks {
@@ -547,7 +547,7 @@ mod tests {
         assert!(!core.on_pose(&bad, &Transform::identity(), 0.0, 0.0));
         assert_eq!(core.status().refused, 1);
         let c = core.tick(f64::NAN, &Transform::identity());
-        assert_eq!(c, Correction::zero());
+        assert_eq!(c, WorldCorrection::zero());
         assert!(ControlCore::new(&config(ControllerKind::P), 0.0).is_err());
     }
 

@@ -134,8 +134,8 @@ fn the_multirate_structure_is_the_design_model_at_the_vision_instants() {
     // excited agrees with the single-rate model (7z + 1)/(z^2 (z - 1)) at every vision sample.
     use servo_control::{
         ControlCore,
-        core::linear_law,
         sim::multirate::{MultiRateModel, simulate, start_object},
+        six_axis::linear_law,
     };
     let plant = Plant::paper(8);
     let tf = design::pole_placement(&plant, &paper_poles())
@@ -290,11 +290,11 @@ fn stepped(o0: Transform, step: f64) -> impl Fn(f64) -> Transform {
 fn small_step(c: K, n: u32, step: f64) -> servo_control::sim::StepMetrics {
     use servo_control::{
         ControlCore,
-        core::law_from_config,
         sim::{
             metrics::step_metrics,
             multirate::{MultiRateModel, simulate, start_object},
         },
+        six_axis::law_from_config,
     };
     let model = MultiRateModel::paper(n).without_noise();
     let cfg = servo_config::control::ControlSection {

@@ -10,14 +10,14 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use servo_config::link::AlterFrame;
 
-use crate::kinematics::{self, IkError};
+use servo_kinematics::{self as kinematics, IkError};
 
 /// Time constants of `G_arm`, seconds.
 pub const TAU: (f64, f64) = (0.003, 0.005);
 
-/// Limits applied to corrections (the profile's, in SI units).
+/// AlterLimits applied to corrections (the profile's, in SI units).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Limits {
+pub struct AlterLimits {
     pub max_step_m: f64,
     pub max_step_rad: f64,
     pub max_total_m: f64,
@@ -163,7 +163,7 @@ impl Arm {
         dr: Vector3<f64>,
         cumulative: bool,
         frame: AlterFrame,
-        lim: &Limits,
+        lim: &AlterLimits,
     ) -> Result<bool, Refusal> {
         let (dp, c1) = clip(dp, lim.max_step_m);
         let (dr, c2) = clip(dr, lim.max_step_rad);
@@ -260,7 +260,7 @@ impl Arm {
 mod tests {
     use super::*;
 
-    const LIM: Limits = Limits {
+    const LIM: AlterLimits = AlterLimits {
         max_step_m: 0.002,
         max_step_rad: 0.5 * std::f64::consts::PI / 180.0,
         max_total_m: 0.05,
@@ -355,7 +355,7 @@ mod tests {
 
     #[test]
     fn unreachable_set_point_is_refused() {
-        let big = Limits {
+        let big = AlterLimits {
             max_step_m: 10.0,
             max_step_rad: 1.0,
             max_total_m: 10.0,

@@ -24,9 +24,9 @@ use servo_link::{Ddcmp, DdcmpConfig, LinkEvent, LinkState, Units};
 
 use servo_report::{Outcome, SimTick};
 
-use crate::arm::{Arm, Limits, Refusal};
-use crate::kinematics::{self, IkError};
+use crate::arm::{AlterLimits, Arm, Refusal};
 use crate::wire::{MessageFaults, TxFaults, WireTx};
+use servo_kinematics::{self as kinematics, IkError};
 
 /// ALTER as the controller runs it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -61,6 +61,12 @@ pub struct SimCounters {
     pub terminal_commands: u64,
     /// ALT_DATA received while ALTER was not on (ignored).
     pub after_end: u64,
+    /// Corrections refused because the set point had no joint solution inside the PUMA 560's
+    /// ranges (each ends ALTER, as the controller does).
+    pub joint_limit_violations: u64,
+    /// Smallest `|theta5|` of the arm's true joints over the run, millidegrees (an integer, so
+    /// the counters stay `Eq`; `None` before the first tick).
+    pub min_abs_theta5_mdeg: Option<u64>,
 }
 
 /// Faults injected so far, by kind.
@@ -163,7 +169,7 @@ pub struct Valii {
     profile: AlterProfile,
     sim: SimulatorSection,
     units: Units,
-    limits: Limits,
+    limits: AlterLimits,
     tick_ns: u64,
     margin_ns: u64,
     byte_ns: u64,
@@ -243,7 +249,7 @@ impl Valii {
         let arm = Arm::new(s.sim.start_joints_deg, s.sim.move_m, s.sim.move_duration_s)?;
         Ok(Self {
             units: Units::from_profile(p),
-            limits: Limits {
+            limits: AlterLimits {
                 max_step_m: p.max_step_mm * 1e-3,
                 max_step_rad: p.max_step_deg.to_radians(),
                 max_total_m: p.max_total_mm * 1e-3,
@@ -764,7 +770,10 @@ impl Valii {
                     self.status_next |= alter::STATUS_CLIPPED;
                 }
             }
-            Err(Refusal::TotalLimit | Refusal::Kinematics(_)) => {
+            Err(r) => {
+                if matches!(r, Refusal::Kinematics(IkError::JointLimit { .. })) {
+                    self.counters.joint_limit_violations += 1;
+                }
                 self.end_error(t, alter::ERR_LIMIT)
             }
         }
@@ -797,6 +806,12 @@ impl Valii {
             None => self.tick_ns as f64 * 1e-9,
         };
         self.arm.integrate(dt_s, self.sim.arm_step_ms * 1e-3);
+        let theta5_mdeg = (self.arm.joints()[4].to_degrees().abs() * 1e3) as u64;
+        self.counters.min_abs_theta5_mdeg = Some(
+            self.counters
+                .min_abs_theta5_mdeg
+                .map_or(theta5_mdeg, |m| m.min(theta5_mdeg)),
+        );
         let deadline = t.saturating_sub(self.margin_ns);
         if self.phase == AlterPhase::On && self.stall_left == 0 {
             match self.profile.timing_master {

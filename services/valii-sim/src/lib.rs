@@ -8,8 +8,9 @@
 
 pub mod arm;
 pub mod controller;
-pub mod kinematics;
 pub mod pty;
 pub mod wire;
 
 pub use controller::{AlterPhase, FaultCounters, SimCounters, SimSettings, Valii};
+/// The PUMA 560's kinematics (now shared with control).
+pub use servo_kinematics as kinematics;

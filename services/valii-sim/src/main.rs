@@ -597,6 +597,10 @@ fn run() -> Result<()> {
                 restarts: f.restarts,
             },
             tick_records_dropped: sim.records_dropped,
+            arm: servo_report::summary::SimArmCounters {
+                joint_limit_violations: c.joint_limit_violations,
+                min_abs_theta5_deg: c.min_abs_theta5_mdeg.map(|m| m as f64 * 1e-3),
+            },
         };
         servo_report::write_json(p, &summary)
             .with_context(|| format!("--summary: writing {}", p.display()))?;

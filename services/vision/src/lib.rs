@@ -6,7 +6,7 @@
 //! - [`extract`]: local threshold, connected components, shape filters, sub-pixel centres.
 //! - [`grid`]: ordering the dots into (row, col), rejecting what is not certain.
 //! - [`estimate`]: the pose estimators behind [`PoseEstimator`] and the centroid-bias correction.
-//! - [`tracker`]: the per-frame entry point with tracking windows and field-only mode.
+//! - [`pipeline`]: the per-frame entry point with tracking windows and field-only mode.
 
 pub mod baseline;
 pub mod error;
@@ -14,12 +14,12 @@ pub mod estimate;
 pub mod extract;
 pub mod grid;
 pub mod image;
+pub mod pipeline;
 pub mod scene;
-pub mod tracker;
 
 pub use error::{ImageError, Rejection};
 pub use estimate::{EstimatorKind, Observations, PoseEstimator};
 pub use extract::{Blob, ExtractParams, Extractor};
 pub use grid::GridFinder;
 pub use image::GrayImage;
-pub use tracker::{PoseEstimate, Tracker, TrackerStats};
+pub use pipeline::{PoseEstimate, Tracker, TrackerStats};

@@ -45,6 +45,23 @@ pub struct ControlSection {
     pub hold_ramp_s: f64,
     /// Our tracking controller (target-motion estimation, feedforward, delay prediction).
     pub tracking: TrackingSection,
+    /// Who arms control, letting its corrections reach the arm: `operator` (`servo arm`; the
+    /// setting for a real arm) or `automatic` (as ALTER starts; the simulated default). Until
+    /// armed, control answers every ALTER request with a zero correction.
+    pub arming: Arming,
+    /// Allow the scenario's scripted desired-pose steps on a real port (refused otherwise: a
+    /// scripted 50 mm step is not what a first run on a real arm should do).
+    pub allow_scripted_desired: bool,
+}
+
+/// Who arms control.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Arming {
+    /// The operator, with `servo arm` (and `servo disarm`).
+    Operator,
+    /// Armed as ALTER starts; `servo disarm` and `servo arm` still work.
+    Automatic,
 }
 
 /// Parameters of the tracking controller: a Kalman filter (position, velocity, acceleration) per
@@ -244,6 +261,8 @@ impl Default for ControlSection {
             hand_eye: PoseSpec::new([0.0, 0.0, 0.05], [0.0, 0.0, 0.0]),
             hold_ramp_s: 0.2,
             tracking: TrackingSection::default(),
+            arming: Arming::Automatic,
+            allow_scripted_desired: false,
         }
     }
 }

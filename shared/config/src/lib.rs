@@ -13,6 +13,7 @@ pub mod control;
 pub mod error;
 pub mod link;
 pub mod logging;
+pub mod migrate;
 pub mod pose;
 pub mod processes;
 pub mod safety;
@@ -31,6 +32,10 @@ pub use validate::Validate;
 
 /// The embedded configuration of the simulated system (`config/default.toml`).
 pub const DEFAULT_TOML: &str = include_str!("../../../config/default.toml");
+
+/// A starting point for a real PUMA 560 and VAL II (`config/real.toml`,
+/// `servo config default --real`).
+pub const REAL_TOML: &str = include_str!("../../../config/real.toml");
 
 /// The whole system, as one TOML file describes it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -108,6 +113,29 @@ impl Validate for SystemSection {
 impl SystemConfig {
     /// Parses and validates a TOML text; `origin` names it in errors (a path, or "embedded").
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        // Keys renamed in this release still work, with a warning.
+        let migrated = migrate::apply_text(text).map_err(|e| ConfigError::Invalid {
+            origin: origin.to_string(),
+            issues: vec![Issue::new(
+                match &e {
+                    migrate::MigrateError::Both(r) => r.old.to_string(),
+                    migrate::MigrateError::NotATable { key } => key.clone(),
+                },
+                e.to_string(),
+            )],
+        })?;
+        let text = match &migrated {
+            Some((new_text, renames)) => {
+                for r in renames {
+                    eprintln!(
+                        "warning: {origin}: `{}` is now `{}` (renamed in {}); the old name works in this release only: run `servo config migrate {origin}`",
+                        r.old, r.new, r.release
+                    );
+                }
+                new_text.as_str()
+            }
+            None => text,
+        };
         let de = toml::Deserializer::parse(text)
             .map_err(|e| ConfigError::parse(origin, "", &e, text))?;
         let cfg: SystemConfig = serde_path_to_error::deserialize(de).map_err(|e| {
@@ -175,6 +203,49 @@ impl Validate for SystemConfig {
         self.simulator.validate("simulator", issues);
         self.scenario.validate("scenario", issues);
         self.logging.validate("logging", issues);
+        self.validate_across(issues);
+    }
+}
+
+impl SystemConfig {
+    /// A real serial port rather than the simulator.
+    pub fn real_port(&self) -> bool {
+        self.link.port != "sim"
+    }
+
+    /// The checks that span two sections.
+    fn validate_across(&self, issues: &mut Vec<Issue>) {
+        // The host's own totals must not promise more than the controller allows: its limit
+        // would end ALTER where ours should have held.
+        let (s, p) = (&self.safety, &self.link.profile);
+        for (key, ours, theirs, unit) in [
+            ("max_total_mm", s.max_total_mm, p.max_total_mm, "mm"),
+            ("max_total_deg", s.max_total_deg, p.max_total_deg, "degrees"),
+            ("max_step_mm", s.max_step_mm, p.max_step_mm, "mm"),
+            ("max_step_deg", s.max_step_deg, p.max_step_deg, "degrees"),
+        ] {
+            if ours > theirs {
+                issues.push(Issue::new(
+                    format!("safety.{key}"),
+                    format!(
+                        "{ours} {unit} is more than the ALTER profile allows (link.profile.{key} = {theirs} {unit}); lower it to {theirs} or less"
+                    ),
+                ));
+            }
+        }
+        if self.real_port()
+            && !self.scenario.desired_steps.is_empty()
+            && !self.control.allow_scripted_desired
+        {
+            issues.push(Issue::new(
+                "scenario.desired_steps",
+                format!(
+                    "a scripted desired-pose program ({} steps) with a real port ({:?}) would move the arm on its own; remove the steps, or set control.allow_scripted_desired = true",
+                    self.scenario.desired_steps.len(),
+                    self.link.port
+                ),
+            ));
+        }
     }
 }
 

@@ -91,6 +91,17 @@ pub struct AlterProfile {
     /// Longest wait before an explicit DDCMP ACK when no data message carries it, milliseconds
     /// (reconstructed: 50, longer than a tick so that acknowledgements ride on the next message).
     pub ack_delay_ms: f64,
+    /// The layout of the controller's answer to `WHERE` (reconstructed; pin it with a capture).
+    pub where_answer: WhereAnswer,
+}
+
+/// How the answer to `WHERE` is laid out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WhereAnswer {
+    /// A header line `X/JT1 Y/JT2 Z/JT3 O/JT4 A/JT5 T/JT6`, a line of X Y Z (mm) O A T
+    /// (degrees), a line of the six joint angles (degrees).
+    HeaderLocationJoints,
 }
 
 impl Default for AlterProfile {
@@ -118,6 +129,7 @@ impl Default for AlterProfile {
             address: 1,
             start_retry_ms: 250.0,
             ack_delay_ms: 50.0,
+            where_answer: WhereAnswer::HeaderLocationJoints,
         }
     }
 }

@@ -27,21 +27,57 @@ pub struct SafetySection {
     pub outlier_mm: f64,
     /// Likewise in rotation, degrees.
     pub outlier_deg: f64,
+    /// On arming, the correction ramps from nothing to all of it over this time (and back out on
+    /// disarming), seconds.
+    pub ramp_in_s: f64,
+    /// Largest change of the per-tick translation from one tick to the next, millimetres.
+    pub max_step_change_mm: f64,
+    /// Largest change of the per-tick rotation from one tick to the next, degrees.
+    pub max_step_change_deg: f64,
+    /// The gripper's orientation stays within this angle of its orientation at ALTER's start,
+    /// degrees (the orientation cone).
+    pub orientation_cone_deg: f64,
+    /// Joint ranges the next set point must stay within, degrees, one [min, max] per joint (the
+    /// PUMA 560's own by default; a lab may narrow them).
+    pub joint_limits_deg: [[f64; 2]; 6],
+    /// Keep this far inside the joint ranges, degrees.
+    pub joint_margin_deg: f64,
+    /// The wrist singularity: the next set point keeps `|theta5|` at least this far from 0,
+    /// degrees.
+    pub wrist_singularity_deg: f64,
 }
+
+/// The PUMA 560's joint ranges, degrees (the kinematics crate's `LIMITS_DEG`).
+pub const PUMA_JOINT_LIMITS_DEG: [[f64; 2]; 6] = [
+    [-160.0, 160.0],
+    [-45.0, 225.0],
+    [-225.0, 45.0],
+    [-110.0, 170.0],
+    [-100.0, 100.0],
+    [-266.0, 266.0],
+];
 
 impl Default for SafetySection {
     fn default() -> Self {
         Self {
             max_step_mm: 2.0,
             max_step_deg: 0.5,
-            max_total_mm: 200.0,
-            max_total_deg: 30.0,
+            // The ALTER profile's own defaults: the host never promises more than the controller.
+            max_total_mm: 50.0,
+            max_total_deg: 10.0,
             workspace_min_m: [-0.9, -0.9, -0.5],
             workspace_max_m: [0.9, 0.9, 1.2],
             pose_timeout_s: 0.3,
             hold_deceleration_s: 0.2,
             outlier_mm: 60.0,
             outlier_deg: 15.0,
+            ramp_in_s: 2.0,
+            max_step_change_mm: 0.5,
+            max_step_change_deg: 0.125,
+            orientation_cone_deg: 30.0,
+            joint_limits_deg: PUMA_JOINT_LIMITS_DEG,
+            joint_margin_deg: 2.0,
+            wrist_singularity_deg: 5.0,
         }
     }
 }
@@ -57,8 +93,35 @@ impl Validate for SafetySection {
             ("hold_deceleration_s", self.hold_deceleration_s, "seconds"),
             ("outlier_mm", self.outlier_mm, "millimetres"),
             ("outlier_deg", self.outlier_deg, "degrees"),
+            ("ramp_in_s", self.ramp_in_s, "seconds"),
+            ("max_step_change_mm", self.max_step_change_mm, "millimetres"),
+            ("max_step_change_deg", self.max_step_change_deg, "degrees"),
+            ("orientation_cone_deg", self.orientation_cone_deg, "degrees"),
+            (
+                "wrist_singularity_deg",
+                self.wrist_singularity_deg,
+                "degrees",
+            ),
         ] {
             positive_f64(issues, &format!("{key}.{name}"), v, unit);
+        }
+        if !(self.joint_margin_deg.is_finite() && self.joint_margin_deg >= 0.0) {
+            issues.push(Issue::new(
+                format!("{key}.joint_margin_deg"),
+                format!("expected 0 or more degrees, got {}", self.joint_margin_deg),
+            ));
+        }
+        for (j, [lo, hi]) in self.joint_limits_deg.iter().enumerate() {
+            let [puma_lo, puma_hi] = PUMA_JOINT_LIMITS_DEG[j];
+            if !(lo < hi && *lo >= puma_lo && *hi <= puma_hi) {
+                issues.push(Issue::new(
+                    format!("{key}.joint_limits_deg[{j}]"),
+                    format!(
+                        "expected a range inside the PUMA 560's joint {} range [{puma_lo}, {puma_hi}] degrees, minimum below maximum, got [{lo}, {hi}]",
+                        j + 1
+                    ),
+                ));
+            }
         }
         for i in 0..3 {
             if self.workspace_min_m[i].partial_cmp(&self.workspace_max_m[i])

@@ -136,3 +136,48 @@ fn missing_file_is_an_io_error_naming_the_path() {
     let err = SystemConfig::from_file(std::path::Path::new("/nonexistent/servo.toml")).unwrap_err();
     assert!(err.to_string().contains("/nonexistent/servo.toml"));
 }
+
+#[test]
+fn the_real_arm_template_is_valid_and_says_what_a_real_arm_needs() {
+    let cfg = SystemConfig::from_toml_str(REAL_TOML, "real template").expect("valid");
+    assert!(cfg.real_port());
+    assert_eq!(cfg.link.profile.baud, 19200);
+    assert_eq!(cfg.processes.control.on_refused, processes::OnRefused::Stop);
+    assert_eq!(cfg.control.arming, control::Arming::Operator);
+    assert_eq!(cfg.link.profile.start, link::AlterStart::TerminalCommand);
+    assert!(cfg.scenario.desired_steps.is_empty());
+    assert_eq!(cfg.camera.source, camera::SourceKind::Video);
+}
+
+#[test]
+fn a_real_port_with_a_scripted_desired_step_is_refused_unless_allowed() {
+    let text = replace("port = \"sim\"", "port = \"/dev/ttyUSB0\"");
+    assert_eq!(keys_of(&text), ["scenario.desired_steps"]);
+    let allowed = text.replacen(
+        "[control]\n",
+        "[control]\nallow_scripted_desired = true\n",
+        1,
+    );
+    SystemConfig::from_toml_str(&allowed, "test").expect("allowed on purpose");
+}
+
+#[test]
+fn safety_totals_beyond_the_profiles_are_refused() {
+    let text = replace(
+        "max_total_mm = 200.0\nmax_total_deg = 30.0\nworkspace",
+        "max_total_mm = 250.0\nmax_total_deg = 30.0\nworkspace",
+    );
+    assert_eq!(keys_of(&text), ["safety.max_total_mm"]);
+}
+
+#[test]
+fn a_renamed_key_still_works_and_both_names_are_refused() {
+    let old = replace("telemetry_csv = true", "telemetry = false");
+    let cfg = SystemConfig::from_toml_str(&old, "old.toml").expect("the old name works");
+    assert!(!cfg.logging.telemetry_csv);
+    let both = replace(
+        "telemetry_csv = true",
+        "telemetry_csv = true\ntelemetry = false",
+    );
+    assert_eq!(keys_of(&both), ["logging.telemetry"]);
+}

@@ -3,8 +3,9 @@
 //! (spherical wrist: arm left/right, elbow up/down, wrist flip), choosing the solution nearest
 //! the current joints that respects the limits.
 //!
-//! The tool point is the wrist centre (d5 = d6 = 0, no tool transform). Runs in the simulator's
-//! tick: no allocation, no panic; an unreachable pose is an error value.
+//! The tool point is the wrist centre (d5 = d6 = 0, no tool transform). Used in the simulator's
+//! tick and control's real-time safety check: no allocation, no panic; an unreachable pose is an
+//! error value.
 
 use std::f64::consts::PI;
 

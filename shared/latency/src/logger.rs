@@ -6,8 +6,7 @@
 //! loop.
 
 use std::{
-    fs::File,
-    io::{BufWriter, Write},
+    io::Write,
     path::{Path, PathBuf},
     sync::{
         Arc,
@@ -21,6 +20,7 @@ use hdrhistogram::{
     Histogram,
     serialization::{V2DeflateSerializer, interval_log::IntervalLogWriterBuilder},
 };
+use servo_rotate::{Policy, RotatingFile};
 use servo_rt::monotonic_ns;
 
 use crate::{LatencyError, MetricId, MetricSpec, MetricSummary, Sample, SampleSink, Summary};
@@ -36,6 +36,7 @@ pub struct LatencyLogBuilder {
     interval: Duration,
     ring_capacity: usize,
     comment: Option<String>,
+    rotate: Policy,
     specs: Vec<(MetricSpec, Option<PathBuf>)>,
     rings: Vec<(rtrb::Consumer<Sample>, Arc<AtomicU64>)>,
 }
@@ -54,9 +55,18 @@ impl LatencyLogBuilder {
             interval: Duration::from_secs(1),
             ring_capacity: 16384,
             comment: None,
+            rotate: Policy::UNLIMITED,
             specs: Vec::new(),
             rings: Vec::new(),
         }
+    }
+
+    /// Rotate the logs under `policy` (never, by default): a log past its size goes on in a new
+    /// file with the same header, so every file reads on its own and the interval times stay
+    /// relative to the one base time.
+    pub fn rotate(mut self, policy: Policy) -> Self {
+        self.rotate = policy;
+        self
     }
 
     /// Write `<dir>/<metric>.hlog` for each metric (the folder is created).
@@ -137,7 +147,13 @@ impl LatencyLogBuilder {
                     .map(|d| d.join(format!("{}.hlog", spec.name)))
             });
             let file = match &path {
-                Some(p) => Some(create_log(p, &spec, self.comment.as_deref(), wall)?),
+                Some(p) => Some(create_log(
+                    p,
+                    &spec,
+                    self.comment.as_deref(),
+                    wall,
+                    self.rotate,
+                )?),
                 None => None,
             };
             metrics.push(MetricState {
@@ -167,7 +183,8 @@ fn create_log(
     spec: &MetricSpec,
     comment: Option<&str>,
     wall_s: f64,
-) -> Result<BufWriter<File>, LatencyError> {
+    rotate: Policy,
+) -> Result<RotatingFile, LatencyError> {
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|source| LatencyError::Io {
             path: parent.to_path_buf(),
@@ -175,34 +192,33 @@ fn create_log(
             source,
         })?;
     }
-    let io = |source| LatencyError::Io {
-        path: path.to_path_buf(),
-        action: "write",
-        source,
-    };
-    let file = File::create(path).map_err(|source| LatencyError::Io {
+    // The header every file of the log starts with.
+    let mut header = Vec::new();
+    let _ = writeln!(
+        header,
+        "#[Logged with servo-latency {}]",
+        env!("CARGO_PKG_VERSION")
+    );
+    if let Some(c) = comment {
+        for l in c.lines() {
+            let _ = writeln!(header, "#[{l}]");
+        }
+    }
+    let _ = writeln!(header, "#[Metric: {}, values in {}]", spec.name, spec.unit);
+    let _ = writeln!(header, "#[Histogram log format version 1.3]");
+    let _ = writeln!(header, "#[StartTime: {wall_s:.3} (seconds since epoch)]");
+    let _ = writeln!(header, "#[BaseTime: {wall_s:.3} (seconds since epoch)]");
+    let _ = writeln!(header, "{LEGEND}");
+    let mut w = RotatingFile::create(path, header, rotate).map_err(|source| LatencyError::Io {
         path: path.to_path_buf(),
         action: "create",
         source,
     })?;
-    let mut w = BufWriter::new(file);
-    writeln!(
-        w,
-        "#[Logged with servo-latency {}]",
-        env!("CARGO_PKG_VERSION")
-    )
-    .map_err(io)?;
-    if let Some(c) = comment {
-        for l in c.lines() {
-            writeln!(w, "#[{l}]").map_err(io)?;
-        }
-    }
-    writeln!(w, "#[Metric: {}, values in {}]", spec.name, spec.unit).map_err(io)?;
-    writeln!(w, "#[Histogram log format version 1.3]").map_err(io)?;
-    writeln!(w, "#[StartTime: {wall_s:.3} (seconds since epoch)]").map_err(io)?;
-    writeln!(w, "#[BaseTime: {wall_s:.3} (seconds since epoch)]").map_err(io)?;
-    writeln!(w, "{LEGEND}").map_err(io)?;
-    w.flush().map_err(io)?;
+    w.flush().map_err(|source| LatencyError::Io {
+        path: path.to_path_buf(),
+        action: "write",
+        source,
+    })?;
     Ok(w)
 }
 
@@ -210,7 +226,7 @@ fn create_log(
 struct MetricState {
     spec: MetricSpec,
     path: Option<PathBuf>,
-    file: Option<BufWriter<File>>,
+    file: Option<RotatingFile>,
     interval: Histogram<u64>,
     total: Histogram<u64>,
     clamped: u64,
@@ -338,6 +354,7 @@ impl Logger {
                     })?;
                 file.write_all(&self.line)
                     .and_then(|_| file.flush())
+                    .and_then(|_| file.end_record())
                     .map_err(|source| LatencyError::Io {
                         path: path.clone(),
                         action: "write",

@@ -11,6 +11,7 @@ use std::os::fd::AsRawFd;
 
 use servo_config::link::AlterProfile;
 
+use crate::capture::{Direction, Tap};
 use crate::clock::monotonic_ns;
 use crate::correction::{Correction, Quantised};
 use crate::error::{LinkError, OpenError};
@@ -22,6 +23,8 @@ pub struct HostDriver {
     fd: i32,
     link: HostLink,
     rx: [u8; 1024],
+    /// Every byte read and written, when a capture is on (`servo link --dump`).
+    tap: Option<Tap>,
 }
 
 impl std::fmt::Debug for HostDriver {
@@ -79,6 +82,7 @@ impl HostDriver {
             fd,
             link: HostLink::new(profile),
             rx: [0u8; 1024],
+            tap: None,
         };
         let now = monotonic_ns();
         d.link.start(now).map_err(|e| OpenError::Configure {
@@ -92,6 +96,16 @@ impl HostDriver {
             errno: e_to_errno(e),
         })?;
         Ok(d)
+    }
+
+    /// Records every byte from now on through `tap` (the STRT already sent is not in it).
+    pub fn set_tap(&mut self, tap: Tap) {
+        self.tap = Some(tap);
+    }
+
+    /// Chunks the capture lost to a full ring.
+    pub fn tap_dropped(&self) -> u64 {
+        self.tap.as_ref().map_or(0, |t| t.dropped)
     }
 
     /// The port's name, as opened.
@@ -120,6 +134,13 @@ impl HostDriver {
                         errno: e,
                     }
                 });
+            }
+            if let Some(t) = self.tap.as_mut() {
+                t.record(
+                    monotonic_ns(),
+                    Direction::ToController,
+                    &pending[..n as usize],
+                );
             }
             self.link.consume_tx(n as usize);
         }
@@ -191,6 +212,9 @@ impl HostDriver {
                 if n > 0 {
                     let now = monotonic_ns();
                     let rx = self.rx;
+                    if let Some(t) = self.tap.as_mut() {
+                        t.record(now, Direction::FromController, &rx[..n as usize]);
+                    }
                     self.link.on_bytes(now, &rx[..n as usize])?;
                     self.flush()?;
                 }

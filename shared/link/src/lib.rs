@@ -13,6 +13,7 @@
 //! or panics afterwards.
 
 pub mod alter;
+pub mod capture;
 pub mod clock;
 pub mod correction;
 pub mod crc;
@@ -22,7 +23,9 @@ pub mod driver;
 pub mod error;
 pub mod frame;
 pub mod host;
+pub mod replay;
 pub mod txbuf;
+pub mod where_answer;
 pub mod wire;
 
 pub use clock::monotonic_ns;

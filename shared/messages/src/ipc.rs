@@ -3,10 +3,11 @@
 //! | service (`<prefix>/...`) | payload | publisher | subscribers |
 //! |---|---|---|---|
 //! | `frames` | `[u8]` image, user header [`FrameHeaderV1`] | camera | vision |
-//! | `poses` | [`PoseSampleV1`] | vision | control, recorder |
-//! | `robot_state` | [`RobotStateV1`] | valii-sim | camera (synthetic), recorder |
-//! | `telemetry` | [`ControlTelemetryV1`] | control | recorder, `servo status` |
-//! | `truth` | [`TruthV1`] | camera (synthetic) | recorder (scoring) |
+//! | `poses` | [`PoseSampleV1`] | vision | control, supervisor |
+//! | `robot_state` | [`RobotStateV1`] | valii-sim | camera (synthetic), control (start pose) |
+//! | `telemetry` | [`ControlTelemetryV1`] | control | supervisor (progress, status, report) |
+//! | `truth` | [`TruthV1`] | camera (synthetic) | supervisor (scoring) |
+//! | `arming` | [`ArmingV1`] | supervisor (`servo arm`, `servo disarm`) | control |
 //!
 //! and one request-response service, `commands` ([`CommandV1`] to [`CommandReplyV1`]): the
 //! supervisor serves it; `servo status`, `servo restart vision`, `servo stop`, `servo arm`,
@@ -32,8 +33,8 @@ use iceoryx2::{
 use iceoryx2::service::port_factory::request_response;
 
 use crate::{
-    CommandReplyV1, CommandV1, ControlTelemetryV1, FrameHeaderV1, PoseSampleV1, RobotStateV1,
-    TruthV1,
+    ArmingV1, CommandReplyV1, CommandV1, ControlTelemetryV1, FrameHeaderV1, PoseSampleV1,
+    RobotStateV1, TruthV1,
 };
 
 /// The leaf names of the services.
@@ -44,6 +45,7 @@ pub mod names {
     pub const TELEMETRY: &str = "telemetry";
     pub const TRUTH: &str = "truth";
     pub const COMMANDS: &str = "commands";
+    pub const ARMING: &str = "arming";
 }
 
 /// A service could not be opened or a port created.
@@ -180,6 +182,14 @@ pub fn truth(
     prefix: &str,
 ) -> Result<publish_subscribe::PortFactory<ipc::Service, TruthV1, ()>, IpcError> {
     fixed(node, prefix, names::TRUTH, 64)
+}
+
+/// The arming requests (history 1: a late subscriber gets the last one).
+pub fn arming(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, ArmingV1, ()>, IpcError> {
+    fixed(node, prefix, names::ARMING, 4)
 }
 
 /// The command channel: one server (the supervisor), a few clients at a time.

@@ -198,6 +198,24 @@ pub mod telemetry_flags {
     pub const OUTLIER: u32 = 8;
     /// The reply missed its deadline.
     pub const LATE: u32 = 16;
+    /// Armed: some share of the law's correction reaches the arm (fading in, armed, or fading
+    /// out); without it every correction is zero.
+    pub const ARMED: u32 = 32;
+    /// A correction was cut to keep the next set point inside the joint limits or away from the
+    /// wrist singularity.
+    pub const ARM_LIMIT: u32 = 64;
+}
+
+/// The operator's arming request, from the supervisor to control (`<prefix>/arming`). The
+/// service keeps the last request, so a control process started later still sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("servo::ArmingV1")]
+pub struct ArmingV1 {
+    /// 1 armed, 0 disarmed.
+    pub armed: u32,
+    /// Counts the requests of one supervisor.
+    pub sequence: u32,
 }
 
 /// What the control process did in one tick.
@@ -350,6 +368,8 @@ pub struct StatusV1 {
     pub supervisor_pid: u32,
     /// 1 while control holds (no fresh pose), 0 otherwise.
     pub holding: u32,
+    /// 1 while control is armed (its corrections reach the arm), 0 while disarmed.
+    pub armed: u32,
     /// The last second's progress line.
     pub last_second: TextV1,
 }

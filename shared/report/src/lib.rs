@@ -22,11 +22,11 @@ pub mod summary;
 pub mod telemetry;
 
 pub use misses::{Attribution, MissCause, MissCounts, attribute};
-pub use run_report::{LatencyReport, LatencyUs, Misses, RunReport, Tracking};
+pub use run_report::{LatencyReport, LatencyUs, Misses, RunReport, SafetyReport, Tracking};
 pub use sim_ticks::{Outcome, SimTick, SimTickWriter, read_sim_ticks};
 pub use summary::{
-    AlterEnd, ControlSummary, EndedBy, HostLinkCounters, LatencyStats, RtState, SimulatorSummary,
-    read_json, write_json,
+    AlterEnd, ArmPose, ArmPoseSource, ControlSummary, EndedBy, Holds, HostLinkCounters,
+    LatencyMetric, LatencyStats, RtState, SafetyCounters, SimulatorSummary, read_json, write_json,
 };
 pub use telemetry::{TelemetryRow, TelemetryWriter, read_telemetry};
 

@@ -9,7 +9,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::misses::{Attribution, MissCounts};
-use crate::summary::{ControlSummary, EndedBy, HostLinkCounters, LatencyStats, RtState};
+use crate::summary::{
+    ArmPose, ControlSummary, EndedBy, Holds, HostLinkCounters, LatencyMetric, LatencyStats, RtState,
+};
 
 /// Percentiles of one latency, microseconds (`None` where nothing was measured).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -54,6 +56,29 @@ pub struct LatencyReport {
     pub vision_processing: Option<LatencyUs>,
 }
 
+impl LatencyReport {
+    /// The percentiles of one of control's metrics.
+    pub fn of(&self, m: LatencyMetric) -> LatencyUs {
+        match m {
+            LatencyMetric::Reply => self.reply,
+            LatencyMetric::TickJitter => self.tick_jitter,
+            LatencyMetric::PoseAge => self.pose_age,
+            LatencyMetric::Vision => self.vision,
+            LatencyMetric::FrameTransport => self.frame_transport,
+        }
+    }
+
+    fn of_mut(&mut self, m: LatencyMetric) -> &mut LatencyUs {
+        match m {
+            LatencyMetric::Reply => &mut self.reply,
+            LatencyMetric::TickJitter => &mut self.tick_jitter,
+            LatencyMetric::PoseAge => &mut self.pose_age,
+            LatencyMetric::Vision => &mut self.vision,
+            LatencyMetric::FrameTransport => &mut self.frame_transport,
+        }
+    }
+}
+
 /// Tracking error of the true relative pose against the desired one.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -74,6 +99,21 @@ pub struct Tracking {
 pub struct Misses {
     pub by_cause: MissCounts,
     pub ticks: Vec<Attribution>,
+}
+
+/// What the safety layer was set to and what it did (`report.json`'s `safety`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SafetyReport {
+    pub ramp_in_s: f64,
+    pub max_step_change_mm: f64,
+    pub max_step_change_deg: f64,
+    pub holds: Holds,
+    pub min_joint_margin_deg: Option<f64>,
+    pub min_abs_theta5_deg: Option<f64>,
+    /// Ticks armed, and ticks whose correction's change was limited.
+    pub armed_ticks: u64,
+    pub change_limited_ticks: u64,
 }
 
 /// `report.json`.
@@ -108,10 +148,14 @@ pub struct RunReport {
     pub alter_ended_by: Option<EndedBy>,
     /// Why the run failed (a process exited), if it did.
     pub failure: Option<String>,
+    /// Arming and the safety layer (`None` without a control summary).
+    pub safety: Option<SafetyReport>,
+    /// The arm's pose readings (`None` without a control summary).
+    pub arm_pose: Option<ArmPose>,
 }
 
 impl RunReport {
-    /// The fields that come from control's summary.
+    /// The fields that come from control's summary (the safety settings, set before, are kept).
     pub fn take_control(&mut self, c: Option<&ControlSummary>) {
         let Some(c) = c else {
             return;
@@ -125,12 +169,20 @@ impl RunReport {
         self.rt = Some(c.rt);
         self.link = Some(c.link);
         self.alter_ended_by = Some(c.alter_ended_by);
-        let l = |n: &str| LatencyUs::from_ns_stats(c.latency_ns.get(n));
-        self.latency_us.reply = l("reply");
-        self.latency_us.tick_jitter = l("tick_jitter");
-        self.latency_us.pose_age = l("pose_age");
-        self.latency_us.vision = l("vision");
-        self.latency_us.frame_transport = l("frame_transport");
+        for m in LatencyMetric::ALL {
+            *self.latency_us.of_mut(m) = LatencyUs::from_ns_stats(c.latency_ns.get(&m));
+        }
+        let s = &c.safety;
+        let limits = self.safety.unwrap_or_default();
+        self.safety = Some(SafetyReport {
+            holds: s.holds,
+            min_joint_margin_deg: s.min_joint_margin_deg,
+            min_abs_theta5_deg: s.min_abs_theta5_deg,
+            armed_ticks: s.armed_ticks,
+            change_limited_ticks: s.change_limited_ticks,
+            ..limits
+        });
+        self.arm_pose = Some(c.arm_pose);
     }
 
     /// No correction above the per-tick limits.
@@ -184,6 +236,8 @@ mod tests {
             "controller",
             "alter_ended_by",
             "failure",
+            "safety",
+            "arm_pose",
         ] {
             assert!(v.get(k).is_some(), "report.json lost its key {k}");
         }

@@ -7,11 +7,14 @@ use serde::{Deserialize, Serialize};
 use crate::run_report::RunReport;
 
 /// The faults the soak planned.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SoakFaults {
     pub vision_kills: u64,
     pub vision_stops: u64,
     pub vision_restarts: u64,
+    /// Vision faults per kind (`kill`, `stop`, `restart`, and any kind added later).
+    #[serde(default)]
+    pub vision_by_kind: BTreeMap<String, u64>,
     pub stalls: u64,
     pub stall_ticks: u32,
     pub corrupt_per_byte: f64,

@@ -102,6 +102,49 @@ pub struct HostLinkCounters {
     pub data_received: u64,
 }
 
+/// One of control's latency histograms (its `.hlog` file is `<name>.hlog`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LatencyMetric {
+    /// Request received to reply written.
+    Reply,
+    /// Tick wake-up past its scheduled time.
+    TickJitter,
+    /// Age of the pose a correction used, capture to use.
+    PoseAge,
+    /// Capture to pose published.
+    Vision,
+    /// Frame published to frame received by vision.
+    FrameTransport,
+}
+
+impl LatencyMetric {
+    /// Every metric, in the order reports list them.
+    pub const ALL: [LatencyMetric; 5] = [
+        LatencyMetric::Reply,
+        LatencyMetric::TickJitter,
+        LatencyMetric::PoseAge,
+        LatencyMetric::Vision,
+        LatencyMetric::FrameTransport,
+    ];
+
+    /// The name of its histogram and of its key in the summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            LatencyMetric::Reply => "reply",
+            LatencyMetric::TickJitter => "tick_jitter",
+            LatencyMetric::PoseAge => "pose_age",
+            LatencyMetric::Vision => "vision",
+            LatencyMetric::FrameTransport => "frame_transport",
+        }
+    }
+
+    /// The metric of a histogram name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == name)
+    }
+}
+
 /// `control-summary.json`: what the control process counted, written when it exits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ControlSummary {
@@ -124,10 +167,76 @@ pub struct ControlSummary {
     pub max_step_mm: f64,
     pub max_step_deg: f64,
     pub latency_samples_dropped: u64,
-    /// Per metric (`reply`, `tick_jitter`, `pose_age`, `vision`, `frame_transport`), ns.
-    pub latency_ns: BTreeMap<String, LatencyStats>,
+    /// Per metric, ns.
+    pub latency_ns: BTreeMap<LatencyMetric, LatencyStats>,
     pub rt: RtState,
     pub link: HostLinkCounters,
+    /// Arming and the safety layer.
+    #[serde(default)]
+    pub safety: SafetyCounters,
+    /// Where control's idea of the arm's pose came from.
+    #[serde(default)]
+    pub arm_pose: ArmPose,
+}
+
+/// Ticks held or cut by the safety layer, per reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Holds {
+    /// A correction cut at the workspace box.
+    pub workspace: u64,
+    /// A correction cut at the orientation cone.
+    pub orientation: u64,
+    /// A correction cut to keep every joint inside its range.
+    pub joint_limit: u64,
+    /// A correction cut to keep the wrist away from its singularity.
+    pub singularity: u64,
+    /// Ticks held for want of a fresh pose.
+    pub pose_timeout: u64,
+    /// Pose samples refused by the outlier gate.
+    pub outlier: u64,
+}
+
+/// What arming and the safety layer did over a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SafetyCounters {
+    /// Ticks with some share of the correction armed.
+    pub armed_ticks: u64,
+    /// Ticks whose correction's change from the last was limited.
+    pub change_limited_ticks: u64,
+    pub holds: Holds,
+    /// Smallest distance of a joint of a set point sent to its configured range, degrees
+    /// (`None`: the start pose had no joint solution, the arm's limits were not checked).
+    pub min_joint_margin_deg: Option<f64>,
+    /// Smallest `|theta5|` of a set point sent, degrees.
+    pub min_abs_theta5_deg: Option<f64>,
+}
+
+/// Where the arm's pose came from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ArmPoseSource {
+    /// The simulated VAL II's `robot_state`.
+    Simulator,
+    /// The controller's own answer (WHERE).
+    Controller,
+    /// None: control modelled the pose from an unknown start.
+    #[default]
+    None,
+}
+
+/// The arm's pose readings of a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ArmPose {
+    pub source: ArmPoseSource,
+    /// Readings of the arm's pose taken (the start pose counts as one).
+    pub readings: u64,
+    /// Largest gap between a reading and control's own sum of its corrections, mm and degrees
+    /// (`None` with fewer than two readings).
+    pub drift_mm_max: Option<f64>,
+    pub drift_deg_max: Option<f64>,
 }
 
 impl ControlSummary {
@@ -205,6 +314,19 @@ pub struct SimulatorSummary {
     pub faults: SimFaultCounters,
     /// Tick records lost because the loop fell behind (`--ticks-csv`).
     pub tick_records_dropped: u64,
+    /// The arm's own count, from its true joints.
+    #[serde(default)]
+    pub arm: SimArmCounters,
+}
+
+/// What the simulated arm's true joints did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SimArmCounters {
+    /// Corrections refused for a joint limit (each ends ALTER).
+    pub joint_limit_violations: u64,
+    /// Smallest `|theta5|` over the run, degrees.
+    pub min_abs_theta5_deg: Option<f64>,
 }
 
 /// A summary file that could not be read.

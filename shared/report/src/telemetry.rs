@@ -3,11 +3,12 @@
 //! by the supervisor and the tests. One struct for the writer and every reader: a column added
 //! here is added everywhere.
 
-use std::io::Write;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use servo_messages::{ControlTelemetryV1, telemetry_flags};
+
+use servo_rotate::{Policy, RotatingFile};
 
 use crate::ReadError;
 
@@ -99,33 +100,88 @@ impl TelemetryRow {
     pub fn holding(&self) -> bool {
         self.flags & telemetry_flags::HOLDING != 0
     }
+    /// Some share of the law's correction reached the arm this tick.
+    pub fn armed(&self) -> bool {
+        self.flags & telemetry_flags::ARMED != 0
+    }
+    /// The correction, translation (m) and rotation vector (rad).
+    pub fn correction(&self) -> ([f64; 3], [f64; 3]) {
+        (
+            [self.dx_m, self.dy_m, self.dz_m],
+            [self.drx_rad, self.dry_rad, self.drz_rad],
+        )
+    }
 }
 
-/// Writes `telemetry.csv`.
+/// The CSV header line of [`TelemetryRow`], as the `csv` crate names its fields.
+fn header_line() -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    // Serialising one row writes the header first; only the header is kept.
+    let _ = w.serialize(TelemetryRow::from(&ControlTelemetryV1::default()));
+    let bytes = w.into_inner().unwrap_or_default();
+    let end = bytes
+        .iter()
+        .position(|b| *b == b'\n')
+        .map_or(bytes.len(), |i| i + 1);
+    bytes[..end].to_vec()
+}
+
+/// Writes `telemetry.csv`, one row per tick, rotated under a [`Policy`] (every file starts with
+/// the header; rows are never split).
 #[derive(Debug)]
-pub struct TelemetryWriter<W: Write> {
-    inner: csv::Writer<W>,
+pub struct TelemetryWriter {
+    file: RotatingFile,
+    /// One row as CSV, reused.
+    row: Vec<u8>,
 }
 
-impl<W: Write> TelemetryWriter<W> {
-    pub fn new(w: W) -> Self {
-        Self {
-            inner: csv::Writer::from_writer(w),
-        }
+impl TelemetryWriter {
+    /// Creates `path` (and removes the rotated files an earlier run left beside it).
+    pub fn create(path: &Path, policy: Policy) -> std::io::Result<Self> {
+        Ok(Self {
+            file: RotatingFile::create(path, header_line(), policy)?,
+            row: Vec::with_capacity(512),
+        })
     }
+
+    /// One row into the file, which then rotates if it is full (never inside a row).
     pub fn write(&mut self, t: &ControlTelemetryV1) -> std::io::Result<()> {
-        self.inner
-            .serialize(TelemetryRow::from(t))
-            .map_err(std::io::Error::other)
+        use std::io::Write;
+        self.row.clear();
+        {
+            let mut w = csv::WriterBuilder::new()
+                .has_headers(false)
+                .from_writer(&mut self.row);
+            w.serialize(TelemetryRow::from(t))
+                .map_err(std::io::Error::other)?;
+            w.flush()?;
+        }
+        self.file.write_all(&self.row)?;
+        self.file.end_record()
     }
+
     pub fn flush(&mut self) -> std::io::Result<()> {
-        self.inner.flush()
+        use std::io::Write;
+        self.file.flush()
     }
 }
 
-/// Reads `telemetry.csv`. A cut last line (a killed control process) is dropped.
+/// Reads `telemetry.csv` and the files it rotated into, oldest first. A cut last line (a killed
+/// control process) is dropped.
 pub fn read_telemetry(path: &Path) -> Result<Vec<TelemetryRow>, ReadError> {
-    crate::read_rows(path)
+    let files = servo_rotate::segments(path).map_err(|source| ReadError::Open {
+        path: path.display().to_string(),
+        source,
+    })?;
+    if files.is_empty() {
+        // Not there at all: the reader's own error says so.
+        return crate::read_rows(path);
+    }
+    let mut rows = Vec::new();
+    for f in files {
+        rows.extend(crate::read_rows::<TelemetryRow>(&f)?);
+    }
+    Ok(rows)
 }
 
 #[cfg(test)]
@@ -150,7 +206,7 @@ mod tests {
             flags: telemetry_flags::LATE | telemetry_flags::HOLDING,
             poses_used: 9,
         };
-        let mut w = TelemetryWriter::new(std::fs::File::create(&p).unwrap());
+        let mut w = TelemetryWriter::create(&p, Policy::UNLIMITED).unwrap();
         w.write(&t).unwrap();
         w.flush().unwrap();
         drop(w);
@@ -163,5 +219,27 @@ mod tests {
             rows[0].step().0,
             (0.001f64.powi(2) + 0.0005f64.powi(2)).sqrt()
         );
+    }
+
+    #[test]
+    fn rotated_telemetry_reads_back_as_one_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("telemetry.csv");
+        let policy = Policy {
+            max_file_bytes: 400,
+            ..Policy::UNLIMITED
+        };
+        let mut w = TelemetryWriter::create(&p, policy).unwrap();
+        for tick in 0..50 {
+            w.write(&ControlTelemetryV1 {
+                tick,
+                ..Default::default()
+            })
+            .unwrap();
+        }
+        w.flush().unwrap();
+        assert!(servo_rotate::rotated(&p).unwrap().len() > 3);
+        let ticks: Vec<u64> = read_telemetry(&p).unwrap().iter().map(|r| r.tick).collect();
+        assert_eq!(ticks, (0..50).collect::<Vec<_>>());
     }
 }

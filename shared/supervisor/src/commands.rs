@@ -41,6 +41,15 @@ pub struct Incoming {
     pub command: CommandV1,
 }
 
+impl std::fmt::Debug for Incoming {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Incoming")
+            .field("kind", &self.kind)
+            .field("command", &self.command)
+            .finish_non_exhaustive()
+    }
+}
+
 impl CommandServer {
     /// Serves `<prefix>/commands`, appending the audit lines to `audit_log`.
     pub fn open(prefix: &str, audit_log: &Path) -> anyhow::Result<Self> {

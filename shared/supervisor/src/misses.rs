@@ -7,8 +7,7 @@ use std::path::Path;
 use servo_config::SystemConfig;
 use servo_report::{Attribution, MissCounts};
 
-/// The simulator's record of a run, beside its other files.
-pub const SIM_TICKS_FILE: &str = "valii-sim-ticks.csv";
+use crate::supervisor::SIM_TICKS_FILE;
 
 /// The run's misses, attributed, when the simulator wrote its record; `Ok(None)` otherwise.
 pub fn attribute_run(

@@ -36,6 +36,10 @@ pub struct Observed {
     pub holding_ticks: u64,
     /// The newest telemetry sample said control holds.
     pub holding_now: bool,
+    /// The newest telemetry sample said control is armed.
+    pub armed_now: bool,
+    /// Run time of the newest good pose sample, seconds (the target in view).
+    pub last_ok_pose_s: Option<f64>,
     /// Requests whose status said the previous reply was late or missing.
     pub missed_replies: u64,
     /// Their ticks (the first 100 000), to tell them from injected link faults.
@@ -116,6 +120,7 @@ impl Monitor {
                 .recent_reply_ns
                 .push(s.reply_ns.saturating_sub(s.request_ns));
             self.seen.holding_now = s.flags & telemetry_flags::HOLDING != 0;
+            self.seen.armed_now = s.flags & telemetry_flags::ARMED != 0;
             if self.seen.holding_now {
                 self.seen.holding_ticks += 1;
             }
@@ -138,6 +143,7 @@ impl Monitor {
                 self.seen.recent_poses += 1;
                 let t = self.t(s.capture_ns);
                 self.seen.ok_pose_times.push(t);
+                self.seen.last_ok_pose_s = Some(t);
             } else {
                 self.seen.rejected_frames += 1;
             }

@@ -37,6 +37,9 @@ pub enum Role {
 }
 
 impl Role {
+    /// Every process, in the order reports list them.
+    pub const ALL: [Role; 4] = [Role::Control, Role::Camera, Role::Vision, Role::Simulator];
+
     pub fn name(self) -> &'static str {
         match self {
             Role::Simulator => "valii-sim",

@@ -2,6 +2,7 @@
 //! file only parses the command line and dispatches.
 
 mod cmd;
+mod plots;
 
 use std::process::ExitCode;
 

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::monitor::ErrorSample;
+use servo_supervisor::monitor::ErrorSample;
 
 /// `tracking.png`: translation (mm) and rotation (degrees) error of the true relative pose
 /// against the desired one.

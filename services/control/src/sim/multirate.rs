@@ -25,7 +25,7 @@ use servo_geometry::{
     Transform, apply_world_motion, from_vector, transform, transform_deg, world_motion_between,
 };
 
-use crate::{ControlError, core::ControlCore, core::Correction};
+use crate::{ControlError, six_axis::ControlCore, six_axis::WorldCorrection};
 
 /// The arm's dynamics per Cartesian coordinate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -224,7 +224,7 @@ pub fn simulate(
     let mut x1 = Vector6::<f64>::zeros();
     let mut y_acc = Vector6::<f64>::zeros();
     let mut in_flight: VecDeque<InFlight> = VecDeque::new();
-    let mut alter: VecDeque<(i64, Correction)> = VecDeque::new();
+    let mut alter: VecDeque<(i64, WorldCorrection)> = VecDeque::new();
     let mut trace = Trace::default();
     let n = model.vision_ticks as i64;
     for j in -n_pre..n_run {
@@ -305,7 +305,7 @@ pub fn simulate(
                     y_acc = y_new;
                     actual = apply_world_motion(
                         &actual,
-                        &Correction {
+                        &WorldCorrection {
                             translation: d.fixed_rows::<3>(0).into(),
                             rotation: d.fixed_rows::<3>(3).into(),
                         }

@@ -14,7 +14,6 @@ use servo_geometry::{Transform, from_vector};
 
 use crate::{
     ControlError,
-    core::{ControlCore, law_from_config},
     design::{Plant, TransferFunction, pole_placement, smith},
     sim::{
         design_model,
@@ -22,6 +21,7 @@ use crate::{
         multirate::{self, MultiRateModel, start_object},
         scenario::Scenario,
     },
+    six_axis::{ControlCore, law_from_config},
 };
 
 /// Which model to simulate on.
@@ -106,7 +106,7 @@ impl RunSpec {
         let c = self.effective_config();
         Ok(match c.controller {
             ControllerKind::Tracking => None,
-            ControllerKind::P => Some(crate::core::proportional_for(c.gain, c.vision_ticks)),
+            ControllerKind::P => Some(crate::six_axis::proportional_for(c.gain, c.vision_ticks)),
             ControllerKind::PolePlacement => Some(
                 pole_placement(
                     &Plant::paper(c.vision_ticks),

@@ -15,7 +15,7 @@ use servo_link::{Correction, Event, HostDriver, monotonic_ns};
 #[derive(Debug, Args)]
 pub struct LinkArgs {
     /// Serial port or pseudo-terminal of the VAL II (valii-sim prints `pty <path>`).
-    #[arg(long, required_unless_present = "sim")]
+    #[arg(long, required_unless_present_any = ["sim", "replay"])]
     pub port: Option<String>,
     /// Start `valii-sim --pty` (next to this executable, or on PATH) and use its pty: the
     /// one-command driver-vs-simulator soak. Its exit report is printed at the end.
@@ -51,6 +51,18 @@ pub struct LinkArgs {
     /// SCHED_FIFO priority and locked memory, as the control process's real-time thread does).
     #[arg(long)]
     pub no_rt: bool,
+    /// Record every byte on the line, both ways, with monotonic timestamps, into this pcapng
+    /// file (Wireshark opens it; docs/ALTER.md, "Captures").
+    #[arg(long)]
+    pub dump: Option<std::path::PathBuf>,
+    /// Replay a capture against the host's protocol core instead of opening a line: every
+    /// controller byte fed at its time, every request answered with the captured correction,
+    /// the replies compared with the captured ones.
+    #[arg(long, conflicts_with_all = ["port", "sim", "dump"])]
+    pub replay: Option<std::path::PathBuf>,
+    /// With --replay: print `{"requests", "replies", "mismatches", ...}` as JSON.
+    #[arg(long, requires = "replay")]
+    pub json: bool,
 }
 
 /// A `valii-sim --pty` child process.
@@ -112,6 +124,9 @@ impl SimChild {
 
 pub fn run(a: LinkArgs) -> Result<ExitCode> {
     let cfg = SystemConfig::load(a.config.as_deref())?;
+    if let Some(path) = &a.replay {
+        return replay(path, &cfg, a.json);
+    }
     let baud = a.baud.unwrap_or(cfg.link.profile.baud);
     let sim = if a.sim {
         Some(SimChild::spawn(
@@ -135,6 +150,53 @@ pub fn run(a: LinkArgs) -> Result<ExitCode> {
     code
 }
 
+/// `servo link --replay FILE`: exit 0 only without a mismatch.
+fn replay(path: &std::path::Path, cfg: &SystemConfig, json: bool) -> Result<ExitCode> {
+    let capture = servo_link::capture::read(path)?;
+    let r = servo_link::replay::replay(&capture, &cfg.link.profile);
+    if json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!(
+            "servo link --replay {}: {} requests, {} replies ({} in the capture), {} mismatches{}",
+            path.display(),
+            r.requests,
+            r.replies,
+            r.captured_replies,
+            r.mismatches,
+            r.first_mismatch
+                .as_deref()
+                .map(|m| format!("; first: {m}"))
+                .unwrap_or_default()
+        );
+    }
+    Ok(if r.mismatches == 0 && r.requests > 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// The capture of `--dump`: the ring the driver records into and the file it is drained to.
+struct Dump {
+    rx: rtrb::Consumer<servo_link::capture::Chunk>,
+    writer: servo_link::capture::CaptureWriter<std::io::BufWriter<std::fs::File>>,
+}
+
+impl Dump {
+    fn start(path: &std::path::Path, d: &mut HostDriver) -> Result<Self> {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("creating the capture {}", path.display()))?;
+        let writer = servo_link::capture::CaptureWriter::new(
+            std::io::BufWriter::new(file),
+            &path.display().to_string(),
+        )?;
+        let (tap, rx) = servo_link::capture::tap(1 << 16);
+        d.set_tap(tap);
+        Ok(Self { rx, writer })
+    }
+}
+
 fn drive(a: &LinkArgs, cfg: &SystemConfig, port: &str) -> Result<ExitCode> {
     let profile = cfg.link.profile.clone();
     let baud = a.baud.unwrap_or(profile.baud);
@@ -149,6 +211,10 @@ fn drive(a: &LinkArgs, cfg: &SystemConfig, port: &str) -> Result<ExitCode> {
     let correction = Correction::from_mm_deg(v);
     let mut d = HostDriver::open_with_baud(port, baud, &profile)
         .with_context(|| format!("opening {port}"))?;
+    let mut dump = match &a.dump {
+        Some(p) => Some(Dump::start(p, &mut d)?),
+        None => None,
+    };
     if !a.no_rt {
         match servo_rt::setup::apply(&cfg.processes.control) {
             Ok(r) => eprintln!("servo link: real-time setup: {}", r.summary()),
@@ -242,6 +308,9 @@ fn drive(a: &LinkArgs, cfg: &SystemConfig, port: &str) -> Result<ExitCode> {
             }
             Event::Idle => {}
         }
+        if let Some(dump) = dump.as_mut() {
+            dump.writer.drain(&mut dump.rx)?;
+        }
         if monotonic_ns() >= next_print {
             next_print += 1_000_000_000;
             if !a.quiet {
@@ -261,6 +330,22 @@ fn drive(a: &LinkArgs, cfg: &SystemConfig, port: &str) -> Result<ExitCode> {
                 );
             }
         }
+    }
+    if let Some(mut dump) = dump {
+        dump.writer.drain(&mut dump.rx)?;
+        std::io::Write::flush(dump.writer.get_mut())?;
+        println!(
+            "capture: {} chunks in {}{}",
+            dump.writer.chunks,
+            a.dump
+                .as_deref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
+            match d.tap_dropped() {
+                0 => String::new(),
+                n => format!(", {n} chunks lost to a full ring"),
+            }
+        );
     }
     let c = d.counters();
     let us = |v: u64| v as f64 / 1000.0;

@@ -13,4 +13,3 @@ pub mod report;
 pub mod rt_check;
 pub mod simulate;
 pub mod soak;
-pub mod supervise;

@@ -1,5 +1,5 @@
 //! The operator's commands to a running system, all through the supervisor's command channel
-//! (`<prefix>/commands`, see `supervise::commands`): `servo status`, `servo restart vision`,
+//! (`<prefix>/commands`, see `servo_supervisor::commands`): `servo status`, `servo restart vision`,
 //! `servo stop`, `servo arm`, `servo disarm`. They work the same under `servo up`, `servo demo`
 //! and the shipped systemd unit (which runs `servo up`): nothing is read from files.
 
@@ -8,9 +8,8 @@ use std::{path::PathBuf, process::ExitCode, time::Duration};
 use anyhow::bail;
 use clap::Args;
 use servo_config::SystemConfig;
-use servo_messages::{CommandKind, CommandReplyV1, ProcessStatusV1};
-
-use super::supervise::commands;
+use servo_messages::{CommandKind, CommandReplyV1};
+use servo_supervisor::{SystemStatus, commands};
 
 #[derive(Debug, Args)]
 pub struct RestartArgs {
@@ -92,62 +91,25 @@ pub fn status(a: StatusArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(1));
         }
     };
-    let s = r.status;
-    let procs = [
-        ("control", s.control),
-        ("camera", s.camera),
-        ("vision", s.vision),
-        ("valii-sim", s.simulator),
-        (
-            "supervisor",
-            ProcessStatusV1 {
-                pid: s.supervisor_pid,
-                restarts: 0,
-            },
-        ),
-    ];
+    let s = SystemStatus::from(&r.status);
     if a.json {
-        let p: Vec<serde_json::Value> = procs
-            .iter()
-            .map(|(name, p)| {
-                serde_json::json!({
-                    "name": name,
-                    "pid": (p.pid != 0).then_some(p.pid),
-                    "restarts": p.restarts,
-                })
-            })
-            .collect();
-        let v = serde_json::json!({
-            "t_s": s.t_s,
-            "tick": s.tick,
-            "pose_samples": s.pose_samples,
-            "missed_replies": s.missed_replies,
-            "rejected_frames": s.rejected_frames,
-            "holding": s.holding != 0,
-            "last_second": s.last_second.as_str(),
-            "processes": p,
-        });
-        println!("{}", serde_json::to_string_pretty(&v)?);
-    } else {
-        println!(
-            "running {:.1} s | ALTER tick {} | pose samples {} | missed replies {} | rejected frames {}{}",
-            s.t_s,
-            s.tick,
-            s.pose_samples,
-            s.missed_replies,
-            s.rejected_frames,
-            if s.holding != 0 { " | HOLDING" } else { "" }
-        );
-        println!("{:<11} {:>8} {:>9}", "process", "pid", "restarts");
-        for (name, p) in procs {
-            let pid = if p.pid == 0 {
-                "-".to_string()
-            } else {
-                p.pid.to_string()
-            };
-            println!("{name:<11} {pid:>8} {:>9}", p.restarts);
-        }
-        println!("last second: {}", s.last_second.as_str());
+        println!("{}", serde_json::to_string_pretty(&s)?);
+        return Ok(ExitCode::SUCCESS);
     }
+    println!(
+        "running {:.1} s | ALTER tick {} | pose samples {} | missed replies {} | rejected frames {}{}",
+        s.t_s,
+        s.tick,
+        s.pose_samples,
+        s.missed_replies,
+        s.rejected_frames,
+        if s.holding { " | HOLDING" } else { "" }
+    );
+    println!("{:<11} {:>8} {:>9}", "process", "pid", "restarts");
+    for p in &s.processes {
+        let pid = p.pid.map_or("-".to_string(), |p| p.to_string());
+        println!("{:<11} {pid:>8} {:>9}", p.name, p.restarts);
+    }
+    println!("last second: {}", s.last_second);
     Ok(ExitCode::SUCCESS)
 }

@@ -53,7 +53,10 @@ pub fn run(a: PoseArgs) -> anyhow::Result<ExitCode> {
         ExitCode::from(2)
     };
     if a.json {
-        println!("{}", json(&a.method, &result, micros));
+        println!(
+            "{}",
+            serde_json::to_string(&json(&a.method, &result, micros))?
+        );
         return Ok(code);
     }
     match result {
@@ -138,28 +141,51 @@ fn analyse(a: &PoseArgs) -> anyhow::Result<(Result<PoseEstimate, Rejection>, f64
     Ok((result, micros))
 }
 
-/// The `--json` object of a result.
-fn json(method: &str, result: &Result<PoseEstimate, Rejection>, micros: f64) -> serde_json::Value {
+/// The `--json` line of a result: the pose, or why the frame was rejected.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(untagged)]
+pub enum PoseJson {
+    Pose {
+        method: String,
+        dots: u32,
+        /// Rotation vector of C_H_O, radians.
+        rvec: [f64; 3],
+        /// Translation of C_H_O, metres.
+        tvec: [f64; 3],
+        reprojection_rms_px: f64,
+        micros: f64,
+    },
+    Rejected {
+        method: String,
+        rejected: bool,
+        /// The rejection's code (`too-few-dots`, ...).
+        reason: String,
+        message: String,
+        micros: f64,
+    },
+}
+
+fn json(method: &str, result: &Result<PoseEstimate, Rejection>, micros: f64) -> PoseJson {
     match result {
         Ok(e) => {
             let r = e.c_h_o.rotation.scaled_axis();
             let t = e.c_h_o.translation.vector;
-            serde_json::json!({
-                "method": method,
-                "dots": e.dots_used,
-                "rvec": [r.x, r.y, r.z],
-                "tvec": [t.x, t.y, t.z],
-                "reprojection_rms_px": e.rms_px,
-                "micros": micros,
-            })
+            PoseJson::Pose {
+                method: method.into(),
+                dots: e.dots_used,
+                rvec: [r.x, r.y, r.z],
+                tvec: [t.x, t.y, t.z],
+                reprojection_rms_px: e.rms_px,
+                micros,
+            }
         }
-        Err(r) => serde_json::json!({
-            "method": method,
-            "rejected": true,
-            "reason": r.code(),
-            "message": r.to_string(),
-            "micros": micros,
-        }),
+        Err(r) => PoseJson::Rejected {
+            method: method.into(),
+            rejected: true,
+            reason: r.code().to_string(),
+            message: r.to_string(),
+            micros,
+        },
     }
 }
 
@@ -294,21 +320,18 @@ mod tests {
         for m in ["tsai", "heuring-murray", "ippe", "default"] {
             a.method = m.into();
             let (r, micros) = analyse(&a).unwrap();
-            let v = json(m, &r, micros);
-            assert_eq!(v["method"], m);
-            assert_eq!(v["dots"], 25);
-            let t: Vec<f64> = v["tvec"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect();
-            let rv: Vec<f64> = v["rvec"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect();
+            let PoseJson::Pose {
+                method,
+                dots,
+                rvec: rv,
+                tvec: t,
+                reprojection_rms_px,
+                micros,
+            } = json(m, &r, micros)
+            else {
+                panic!("{m}: rejected");
+            };
+            assert_eq!((method.as_str(), dots), (m, 25));
             let tt = truth.translation.vector;
             let tr = truth.rotation.scaled_axis();
             assert!(
@@ -319,8 +342,8 @@ mod tests {
                 (rv[0] - tr.x).abs() < 2e-3 && (rv[2] - tr.z).abs() < 2e-3,
                 "{m}: {rv:?}"
             );
-            assert!(v["reprojection_rms_px"].as_f64().unwrap() < 0.2);
-            assert!(v["micros"].as_f64().unwrap() > 0.0);
+            assert!(reprojection_rms_px < 0.2);
+            assert!(micros > 0.0);
         }
         assert!(dir.path().join("d.png").is_file());
     }
@@ -330,11 +353,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let a = write_scene(dir.path(), None);
         let (r, micros) = analyse(&a).unwrap();
-        let v = json("default", &r, micros);
-        assert_eq!(
-            (v["rejected"].as_bool(), v["reason"].as_str()),
-            (Some(true), Some("too-few-dots"))
-        );
+        let PoseJson::Rejected {
+            rejected, reason, ..
+        } = json("default", &r, micros)
+        else {
+            panic!("a frame without dots gave a pose");
+        };
+        assert!(rejected);
+        assert_eq!(reason, "too-few-dots");
         let mut b = write_scene(dir.path(), None);
         b.camera = dir.path().join("missing.yaml");
         let e = analyse(&b).unwrap_err().to_string();

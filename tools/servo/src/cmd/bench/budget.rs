@@ -15,10 +15,10 @@ use std::{path::PathBuf, process::ExitCode};
 
 use anyhow::bail;
 use clap::Args;
-use servo_report::RunReport;
+use servo_report::{LatencyUs, RunReport};
 
 use super::tick::{REPLY_WIRE_BYTES, REQUEST_WIRE_BYTES, wire_us};
-use crate::cmd::supervise::plots::{self, BudgetBar};
+use crate::plots::{self, BudgetBar};
 
 #[derive(Debug, Args)]
 pub struct BudgetArgs {
@@ -36,17 +36,9 @@ pub struct BudgetArgs {
 /// The bars of the budget from `latency_us` of a report (stages missing there are left out).
 pub fn bars(report: &RunReport, baud: u32) -> Vec<BudgetBar> {
     let l = &report.latency_us;
-    let lat = |k: &str| -> Option<(f64, f64)> {
-        let v = match k {
-            "camera_readout" => l.camera_readout?,
-            "frame_transport" => l.frame_transport,
-            "vision_processing" => l.vision_processing?,
-            "vision" => l.vision,
-            "pose_age" => l.pose_age,
-            "reply" => l.reply,
-            "tick_jitter" => l.tick_jitter,
-            _ => return None,
-        };
+    // p50 and p99 of a stage, ms (none where the run did not measure it).
+    let ms = |v: Option<LatencyUs>| -> Option<(f64, f64)> {
+        let v = v?;
         Some((v.p50? / 1e3, v.p99? / 1e3))
     };
     let mut out = Vec::new();
@@ -61,19 +53,19 @@ pub fn bars(report: &RunReport, baud: u32) -> Vec<BudgetBar> {
         start + p50
     };
     let mut t = 0.0;
-    for (k, label) in [
-        ("camera_readout", "camera: capture -> published"),
-        ("frame_transport", "frame transport -> vision"),
-        ("vision_processing", "vision: frame -> pose published"),
+    for (v, label) in [
+        (l.camera_readout, "camera: capture -> published"),
+        (Some(l.frame_transport), "frame transport -> vision"),
+        (l.vision_processing, "vision: frame -> pose published"),
     ] {
-        if let Some(v) = lat(k) {
+        if let Some(v) = ms(v) {
             t = push(label, t, v, false);
         }
     }
-    if let Some(v) = lat("vision") {
+    if let Some(v) = ms(Some(l.vision)) {
         push("capture -> pose published", 0.0, v, false);
     }
-    if let Some(v) = lat("pose_age") {
+    if let Some(v) = ms(Some(l.pose_age)) {
         push("pose age: capture -> used by a tick", 0.0, v, false);
     }
     let (req, rep) = (
@@ -86,7 +78,7 @@ pub fn bars(report: &RunReport, baud: u32) -> Vec<BudgetBar> {
         (req, req),
         true,
     );
-    if let Some(v) = lat("reply") {
+    if let Some(v) = ms(Some(l.reply)) {
         t = push("control: request -> reply written", t, v, true);
     }
     push(

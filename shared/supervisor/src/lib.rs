@@ -1,0 +1,33 @@
+//! The supervisor as a library: what `servo up`, `servo demo` and `servo soak` run, and what the
+//! operator's commands talk to.
+//!
+//! - [`procs`]: one child process: start, watch, restart with back-off, stop.
+//! - [`Supervisor`]: the system's processes together: the simulated VAL II (or none, on a real
+//!   one), control, camera and vision; camera and vision restarted when they exit, control and
+//!   the simulator never restarted behind the user's back.
+//! - [`FaultPlan`]: the faults a run carries out on purpose (`servo demo --kill-vision`,
+//!   `servo soak`), unit-tested without processes.
+//! - [`monitor`]: what the supervisor sees of the run through the same iceoryx2 services
+//!   anyone can open.
+//! - [`commands`]: the command channel `<prefix>/commands`, and its audit log.
+//! - [`run`]: one run: the processes, the plan, the commands and the monitor in one loop.
+//! - [`report`]: the typed run report (`report.json`) built from what the run saw.
+//!
+//! None of this is in the control process: the real-time thread never waits on the supervisor.
+
+pub mod arming;
+pub mod commands;
+pub mod misses;
+pub mod monitor;
+pub mod plan;
+pub mod procs;
+pub mod report;
+pub mod run;
+pub mod status;
+mod supervisor;
+
+pub use plan::{Action, Fault, FaultPlan, Planned, SimFaults};
+pub use procs::{Role, binary};
+pub use run::{Mode, Run, RunOptions, run};
+pub use status::SystemStatus;
+pub use supervisor::{Exit, Supervisor};

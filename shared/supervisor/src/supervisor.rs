@@ -1,0 +1,286 @@
+//! The system's processes together: the simulated VAL II (when the configuration's port is
+//! `sim`), control, the camera and vision, each started with the resolved configuration.
+//!
+//! Camera and vision are restarted with back-off when they exit (within the configured window
+//! and count); control and the simulator are never restarted behind the user's back: their exit
+//! ends the run. [`Supervisor::stop`] ends ALTER first (SIGTERM to control), then stops the rest.
+
+use std::{
+    path::{Path, PathBuf},
+    time::Duration,
+};
+
+use anyhow::Context;
+use servo_config::SystemConfig;
+use servo_messages::ProcessStatusV1;
+use servo_scenario::EPOCH_ENV;
+
+use crate::{
+    plan::{Action, SimFaults},
+    procs::{Proc, Role, binary},
+};
+
+/// The simulated VAL II's per-tick record, beside the run's other files.
+pub const SIM_TICKS_FILE: &str = "valii-sim-ticks.csv";
+/// The simulated VAL II's end-of-run counters, beside the run's other files.
+pub const SIM_SUMMARY_FILE: &str = "valii-sim-summary.json";
+/// Control's end-of-run counters, beside the run's other files.
+pub const CONTROL_SUMMARY_FILE: &str = "control-summary.json";
+
+/// Why the processes cannot go on: one that is never restarted exited.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Exit {
+    /// Control exited: ALTER is over.
+    Control(String),
+    /// The simulated VAL II exited.
+    Simulator(String),
+}
+
+impl Exit {
+    /// How the process ended ("exit code 1", "signal 9").
+    pub fn how(&self) -> &str {
+        match self {
+            Exit::Control(h) | Exit::Simulator(h) => h,
+        }
+    }
+}
+
+impl std::fmt::Display for Exit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Exit::Control(e) => write!(f, "control exited ({e})"),
+            Exit::Simulator(e) => write!(f, "the simulated VAL II exited ({e})"),
+        }
+    }
+}
+
+/// Restart limits of camera and vision, from `[processes]`.
+#[derive(Debug, Clone, Copy)]
+struct RestartPolicy {
+    backoff_s: f64,
+    window_s: f64,
+    max: u32,
+}
+
+/// The running processes of one system.
+#[derive(Debug)]
+pub struct Supervisor {
+    simulator: Option<Proc>,
+    control: Proc,
+    camera: Proc,
+    vision: Proc,
+    policy: RestartPolicy,
+    out: PathBuf,
+    /// The serial port control talks on (the simulator's pseudo-terminal, or the VAL II's).
+    pub port: String,
+    /// CLOCK_MONOTONIC at the run's start, ns: every process's run time counts from it.
+    pub epoch_ns: u64,
+}
+
+impl Supervisor {
+    /// Starts the system of `cfg` (already resolved and written to `cfg_path`), logs in `out`:
+    /// the simulator first when the port is `sim` (told `sim_faults`), then control, then the
+    /// camera and vision where enabled.
+    pub fn start(
+        cfg: &SystemConfig,
+        cfg_path: &Path,
+        out: &Path,
+        sim_faults: &SimFaults,
+    ) -> anyhow::Result<Self> {
+        let cfg_arg = cfg_path.display().to_string();
+        let log = |n: &str| out.join(format!("{n}.log"));
+        let world = out.join("run");
+        let _ = std::fs::remove_dir_all(&world);
+        std::fs::create_dir_all(&world).with_context(|| format!("creating {}", world.display()))?;
+        let base_env = vec![("SERVO_RUN_DIR".to_string(), world.display().to_string())];
+
+        let mut simulator = None;
+        let port = if cfg.link.port == "sim" {
+            let mut args = vec![
+                "--pty".into(),
+                "--config".into(),
+                cfg_arg.clone(),
+                "--ticks-csv".into(),
+                out.join(SIM_TICKS_FILE).display().to_string(),
+                "--summary".into(),
+                out.join(SIM_SUMMARY_FILE).display().to_string(),
+            ];
+            args.extend(sim_faults.args());
+            let mut p = Proc::new(
+                Role::Simulator,
+                binary("valii-sim")?,
+                args,
+                base_env.clone(),
+                log("valii-sim"),
+            );
+            let line = p.start_reading_first_line(Duration::from_secs(20))?;
+            let path = line
+                .strip_prefix("pty ")
+                .with_context(|| {
+                    format!("valii-sim's first line was {line:?}, expected `pty <path>`")
+                })?
+                .to_string();
+            simulator = Some(p);
+            path
+        } else {
+            cfg.link.port.clone()
+        };
+        let epoch_ns = servo_rt::monotonic_ns();
+        let mut env = base_env;
+        env.push((EPOCH_ENV.to_string(), epoch_ns.to_string()));
+
+        let mut control = Proc::new(
+            Role::Control,
+            binary("servo-control")?,
+            vec![
+                "--config".into(),
+                cfg_arg.clone(),
+                "--port".into(),
+                port.clone(),
+                "--out".into(),
+                out.display().to_string(),
+            ],
+            env.clone(),
+            log("control"),
+        );
+        control.start()?;
+        let service = |role: Role, bin: &str| -> anyhow::Result<Proc> {
+            Ok(Proc::new(
+                role,
+                binary(bin)?,
+                vec!["--config".into(), cfg_arg.clone()],
+                env.clone(),
+                log(role.name()),
+            ))
+        };
+        let mut camera = service(Role::Camera, "servo-camera")?;
+        let mut vision = service(Role::Vision, "servo-vision")?;
+        if cfg.processes.camera.enabled {
+            camera.start()?;
+        }
+        if cfg.processes.vision.enabled {
+            vision.start()?;
+        }
+        Ok(Self {
+            simulator,
+            control,
+            camera,
+            vision,
+            policy: RestartPolicy {
+                backoff_s: cfg.processes.restart_backoff_s,
+                window_s: cfg.processes.restart_window_s,
+                max: cfg.processes.max_restarts,
+            },
+            out: out.to_path_buf(),
+            port,
+            epoch_ns,
+        })
+    }
+
+    /// The log file of a process.
+    pub fn log_of(&self, role: Role) -> PathBuf {
+        self.out.join(format!("{}.log", role.name()))
+    }
+
+    fn proc_mut(&mut self, role: Role) -> Option<&mut Proc> {
+        match role {
+            Role::Simulator => self.simulator.as_mut(),
+            Role::Control => Some(&mut self.control),
+            Role::Camera => Some(&mut self.camera),
+            Role::Vision => Some(&mut self.vision),
+        }
+    }
+
+    fn proc(&self, role: Role) -> Option<&Proc> {
+        match role {
+            Role::Simulator => self.simulator.as_ref(),
+            Role::Control => Some(&self.control),
+            Role::Camera => Some(&self.camera),
+            Role::Vision => Some(&self.vision),
+        }
+    }
+
+    /// Reaps exited processes and restarts camera and vision when their back-off is over.
+    /// `Some` when control or the simulator exited: the run cannot go on.
+    pub fn watch(&mut self) -> anyhow::Result<Option<Exit>> {
+        if let Some(e) = self.control.poll_exit() {
+            return Ok(Some(Exit::Control(e)));
+        }
+        if let Some(e) = self.simulator.as_mut().and_then(Proc::poll_exit) {
+            return Ok(Some(Exit::Simulator(e)));
+        }
+        let RestartPolicy {
+            backoff_s,
+            window_s,
+            max,
+        } = self.policy;
+        for p in [&mut self.camera, &mut self.vision] {
+            if let Some(e) = p.poll_exit() {
+                let ok = p.schedule_restart(backoff_s, window_s, max);
+                eprintln!(
+                    "servo: {} exited ({e}); {}",
+                    p.role.name(),
+                    if ok {
+                        "restarting"
+                    } else {
+                        "too many restarts in the window: leaving it down"
+                    }
+                );
+            }
+            p.restart_if_due()?;
+        }
+        Ok(None)
+    }
+
+    /// Carries out one action (a planned fault, or an operator's restart).
+    pub fn apply(&mut self, a: Action) -> anyhow::Result<()> {
+        let role = a.role();
+        let Some(p) = self.proc_mut(role) else {
+            return Ok(());
+        };
+        eprintln!("servo: {} {} (pid {:?})", a.label(), role.name(), p.pid());
+        match a {
+            Action::Kill(_) => p.signal(libc::SIGKILL),
+            Action::Stop(_) => p.signal(libc::SIGSTOP),
+            Action::Cont(_) => p.signal(libc::SIGCONT),
+            Action::Restart(_) => {
+                p.stop(Duration::from_secs(2));
+                p.start()?;
+                p.restarts += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// A process's pid (none while it is down).
+    pub fn pid(&self, role: Role) -> Option<u32> {
+        self.proc(role).and_then(Proc::pid)
+    }
+
+    /// A process as the status reports it: pid (0 while down) and restarts.
+    pub fn status_of(&self, role: Role) -> ProcessStatusV1 {
+        self.proc(role)
+            .map(|p| ProcessStatusV1 {
+                pid: p.pid().unwrap_or(0),
+                restarts: p.restarts,
+            })
+            .unwrap_or_default()
+    }
+
+    /// Times vision was started again, after an exit or on purpose.
+    pub fn vision_restarts(&self) -> u32 {
+        self.vision.restarts
+    }
+
+    /// Ends the run: control first (it ends ALTER), then vision (continued first, should a
+    /// planned stop be on), the camera and the simulator.
+    pub fn stop(&mut self) {
+        self.control.stop(Duration::from_secs(5));
+        self.vision.signal(libc::SIGCONT);
+        self.vision.stop(Duration::from_secs(2));
+        self.camera.stop(Duration::from_secs(2));
+        if let Some(s) = self.simulator.as_mut() {
+            s.stop(Duration::from_secs(5));
+        }
+    }
+}
