@@ -274,8 +274,12 @@ mod tests {
         assert!(!Action::Stop(Role::Vision).starts_recovery());
         assert!(Action::Cont(Role::Vision).starts_recovery());
         assert_eq!(Action::Restart(Role::Vision).label(), "restart");
+        // Every kind has its own name on the command line, and the name reads back as the kind.
         let names: Vec<String> = Fault::all().iter().map(|f| f.name()).collect();
-        assert_eq!(names, ["kill", "stop", "restart"]);
+        assert_eq!(&names[..3], ["kill", "stop", "restart"]);
+        for (f, n) in Fault::all().iter().zip(&names) {
+            assert_eq!(<Fault as clap::ValueEnum>::from_str(n, false), Ok(*f));
+        }
     }
 
     #[test]
