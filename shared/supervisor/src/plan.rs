@@ -19,6 +19,8 @@ pub enum Fault {
     Stop,
     /// Restart vision as `servo restart vision` does.
     Restart,
+    /// SIGKILL the camera; the supervisor restarts it with back-off, control holds meanwhile.
+    KillCamera,
 }
 
 impl Fault {
@@ -43,6 +45,7 @@ impl Fault {
                 (at_s + hold_s, Action::Cont(Role::Vision)),
             ],
             Fault::Restart => vec![(at_s, Action::Restart(Role::Vision))],
+            Fault::KillCamera => vec![(at_s, Action::Kill(Role::Camera))],
         }
     }
 }
