@@ -567,6 +567,7 @@ fn run() -> Result<()> {
                 clipped: c.clipped,
                 alt_err: c.alt_err_sent,
                 stalled: c.stalled_ticks,
+                terminal_commands: c.terminal_commands,
             },
             link: servo_report::summary::SimLinkCounters {
                 crc_errors: l.crc_errors(),

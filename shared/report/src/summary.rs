@@ -269,6 +269,8 @@ pub struct SimAlterCounters {
     pub clipped: u64,
     pub alt_err: u64,
     pub stalled: u64,
+    /// Commands received on the terminal channel (WHERE, ALTER, ...).
+    pub terminal_commands: u64,
 }
 
 /// The simulated controller's link counters.
