@@ -101,4 +101,6 @@ fn disarmed_until_armed_then_faded_in_within_the_change_limit() {
     let sim = servo_integration::sim_summary(&out);
     assert_eq!(sim.arm.joint_limit_violations, 0);
     assert!(sim.alter.starts >= 1, "{sim:?}");
+    // WHERE, then ALTER: control started ALTER itself on the terminal channel.
+    assert!(sim.alter.terminal_commands >= 2, "{sim:?}");
 }
