@@ -20,7 +20,7 @@ use crate::{
 };
 
 /// What a replay found.
-#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ReplayResult {
     /// Requests the core decoded from the controller's bytes.
     pub requests: u64,

@@ -1,0 +1,88 @@
+//! `servo link --replay`: a committed capture of the link with the simulated VAL II replays
+//! against the host's protocol core reply for reply; a capture whose bytes were damaged does
+//! not. And `--dump` writes a capture that replays.
+
+use std::{path::PathBuf, process::Command};
+
+use servo_link::{
+    capture::{self, Direction},
+    replay::{ReplayResult, replay},
+};
+
+fn fixture() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/valii-sim-link.pcapng")
+}
+
+fn replay_json(path: &std::path::Path) -> (bool, ReplayResult) {
+    let o = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(["link", "--replay"])
+        .arg(path)
+        .arg("--json")
+        .output()
+        .expect("run servo link --replay");
+    let r: ReplayResult = serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "not the replay's JSON ({e}): {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    (o.status.success(), r)
+}
+
+#[test]
+fn the_committed_capture_replays_reply_for_reply() {
+    let (ok, r) = replay_json(&fixture());
+    assert!(ok, "{r:?}");
+    assert_eq!((r.requests, r.replies, r.captured_replies), (106, 106, 106), "{r:?}");
+    assert_eq!(r.mismatches, 0, "{r:?}");
+}
+
+#[test]
+fn a_damaged_request_is_a_mismatch() {
+    let mut c = capture::read(&fixture()).unwrap();
+    let clean = replay(&c, &servo_config::SystemConfig::embedded().link.profile);
+    assert_eq!(clean.mismatches, 0);
+    // Flip a byte in the middle of a request from the controller: the core drops (NAKs) it, so
+    // the captured reply to it has no replayed twin.
+    let i = c
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.dir == Direction::FromController && p.bytes.len() > 10)
+        .nth(40)
+        .map(|(i, _)| i)
+        .expect("requests in the capture");
+    c[i].bytes[9] ^= 0x40;
+    let r = replay(&c, &servo_config::SystemConfig::embedded().link.profile);
+    assert!(r.mismatches > 0 && r.requests < clean.requests, "{r:?}");
+    assert!(r.first_mismatch.is_some());
+}
+
+#[test]
+fn a_dump_of_a_live_link_replays() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("live.pcapng");
+    let o = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(["link", "--sim", "--duration-s", "2", "--no-rt", "--quiet", "--dump"])
+        .arg(&path)
+        .output()
+        .expect("run servo link --sim --dump");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (ok, r) = replay_json(&path);
+    assert!(ok && r.requests > 20 && r.mismatches == 0, "{r:?}");
+}
+
+#[test]
+fn a_file_that_is_not_a_capture_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("notes.pcapng");
+    std::fs::write(&path, "hello").unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_servo"))
+        .args(["link", "--replay"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("notes.pcapng") && !e.contains("panicked"), "{e}");
+}
