@@ -34,7 +34,11 @@ fn replay_json(path: &std::path::Path) -> (bool, ReplayResult) {
 fn the_committed_capture_replays_reply_for_reply() {
     let (ok, r) = replay_json(&fixture());
     assert!(ok, "{r:?}");
-    assert_eq!((r.requests, r.replies, r.captured_replies), (106, 106, 106), "{r:?}");
+    assert_eq!(
+        (r.requests, r.replies, r.captured_replies),
+        (106, 106, 106),
+        "{r:?}"
+    );
     assert_eq!(r.mismatches, 0, "{r:?}");
 }
 
@@ -63,7 +67,15 @@ fn a_dump_of_a_live_link_replays() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("live.pcapng");
     let o = Command::new(env!("CARGO_BIN_EXE_servo"))
-        .args(["link", "--sim", "--duration-s", "2", "--no-rt", "--quiet", "--dump"])
+        .args([
+            "link",
+            "--sim",
+            "--duration-s",
+            "2",
+            "--no-rt",
+            "--quiet",
+            "--dump",
+        ])
         .arg(&path)
         .output()
         .expect("run servo link --sim --dump");
