@@ -2,7 +2,8 @@
 //! with WHERE on the terminal channel, starts ALTER itself (`start = "terminal-command"`), and
 //! runs disarmed (`control.arming = "operator"`) until `servo arm`: zero corrections before, a
 //! correction faded in after, whose change from tick to tick never passes
-//! `safety.max_step_change_*`. Judged from control's telemetry, read on its own.
+//! `safety.max_step_change_*`. Judged from control's telemetry, read on its own; and the line
+//! captured under `link.dump` replays against the host core.
 
 #[path = "faults_common.rs"]
 mod faults_common;
@@ -23,6 +24,7 @@ fn disarmed_until_armed_then_faded_in_within_the_change_limit() {
         tolerant_miss_policy(t)
             .replacen("start = \"link-up\"", "start = \"terminal-command\"", 1)
             .replacen("[control]\n", "[control]\narming = \"operator\"\n", 1)
+            .replacen("[link]\n", "[link]\ndump = \"line.pcapng\"\n", 1)
     });
     let out = dir.path().join("out");
     let demo = RunningDemo::start(&cfg, "arming", "20", &out);
@@ -103,4 +105,20 @@ fn disarmed_until_armed_then_faded_in_within_the_change_limit() {
     assert!(sim.alter.starts >= 1, "{sim:?}");
     // WHERE, then ALTER: control started ALTER itself on the terminal channel.
     assert!(sim.alter.terminal_commands >= 2, "{sim:?}");
+
+    // `link.dump`: control captured the line; the capture replays against the host core reply
+    // for reply, and holds about as many replies as telemetry has rows.
+    let capture = servo_link::capture::read(&out.join("line.pcapng")).expect("the capture");
+    let profile = servo_config::SystemConfig::from_file(&cfg)
+        .unwrap()
+        .link
+        .profile;
+    let replayed = servo_link::replay::replay(&capture, &profile);
+    assert_eq!(replayed.mismatches, 0, "{replayed:?}");
+    assert!(
+        replayed.captured_replies + 5 >= rows.len() as u64,
+        "{} replies captured, {} telemetry rows",
+        replayed.captured_replies,
+        rows.len()
+    );
 }

@@ -260,8 +260,8 @@ fn killing_control_ends_alter_and_the_supervisor_says_so() {
     // Nothing recorded before the crash is lost: every histogram log reads up to its last
     // complete interval, and the telemetry up to its last flush (a line cut by the kill may end
     // it).
-    for name in ["reply", "tick_jitter", "pose_age"] {
-        let path = out.join(format!("{name}.hlog"));
+    for m in servo_report::LatencyMetric::ALL {
+        let path = out.join(format!("{}.hlog", m.name()));
         let log = servo_latency::read_log(&path).unwrap_or_else(|e| panic!("{e}"));
         assert!(
             !log.intervals.is_empty(),

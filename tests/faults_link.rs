@@ -106,7 +106,8 @@ fn corrupted_and_dropped_bytes_are_counted_and_survived() {
         "{} telemetry rows",
         tel.len()
     );
-    for h in ["reply", "tick_jitter", "pose_age"] {
+    for m in servo_report::LatencyMetric::ALL {
+        let h = m.name();
         let log = servo_latency::read_log(&out.join(format!("{h}.hlog")))
             .unwrap_or_else(|e| panic!("{h}.hlog: {e}"));
         assert!(log.total(None).is_some(), "{h}.hlog has no interval");

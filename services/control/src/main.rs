@@ -228,6 +228,20 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     // The IPC thread: it also gives the arm's start pose when valii-sim publishes it.
     let (start_tx, start_rx) = mpsc::channel::<Option<Transform>>();
     let ipc_stop = Arc::new(AtomicBool::new(false));
+    // The line's bytes into a capture, when `link.dump` asks for one: the RT thread records
+    // through a wait-free ring, the IPC thread writes the file.
+    let dump_path = cfg.link.dump.as_ref().map(|d| {
+        let p = PathBuf::from(d);
+        if p.is_relative() { out_dir.join(p) } else { p }
+    });
+    let (tap, tap_rx) = match &dump_path {
+        Some(_) => {
+            let (t, r) = servo_link::capture::tap(1 << 16);
+            (Some(t), Some(r))
+        }
+        None => (None, None),
+    };
+    let capture = dump_path.zip(tap_rx);
     // Control starts disarmed unless its configuration arms it as ALTER starts.
     let arm_request = Arc::new(ArmRequest::new(cfg.control.arming == Arming::Automatic));
     let rt_arm = Arc::clone(&arm_request);
@@ -252,6 +266,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                         start_tx,
                         robot_wait: wait,
                         arm_request,
+                        capture,
                     },
                     &ipc_stop,
                 )
@@ -312,6 +327,9 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                     return None;
                 }
             };
+            if let Some(t) = tap {
+                driver.set_tap(t);
+            }
             // The start pose from the controller itself, when the profile starts ALTER by a
             // terminal command: WHERE first, then ALTER.
             let mut w_h_g0 = w_h_g0;
@@ -509,6 +527,8 @@ struct IpcParts {
     start_tx: mpsc::Sender<Option<Transform>>,
     robot_wait: Duration,
     arm_request: Arc<ArmRequest>,
+    /// The capture file and the ring the driver records the line's bytes into.
+    capture: Option<(PathBuf, rtrb::Consumer<servo_link::capture::Chunk>)>,
 }
 
 fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
@@ -520,9 +540,10 @@ fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
         start_tx,
         robot_wait,
         arm_request,
+        capture,
     } = parts;
     let prefix = prefix.as_str();
-    let mut run = || -> anyhow::Result<()> {
+    let run = || -> anyhow::Result<()> {
         let node = ipc::node("control")?;
         let poses = ipc::poses(&node, prefix)?;
         let sub = poses
@@ -569,6 +590,18 @@ fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
             ),
             None => None,
         };
+        let mut dump = match capture {
+            Some((path, rx)) => {
+                let file = std::fs::File::create(&path)
+                    .with_context(|| format!("creating the capture {}", path.display()))?;
+                let w = servo_link::capture::CaptureWriter::new(
+                    std::io::BufWriter::new(file),
+                    &path.display().to_string(),
+                )?;
+                Some((w, rx))
+            }
+            None => None,
+        };
         let mut last_flush = Instant::now();
         while !stop.load(Ordering::Relaxed) {
             // Wake on a pose event, or every 10 ms to serve telemetry.
@@ -603,9 +636,15 @@ fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
                     f.write(&t)?;
                 }
             }
+            if let Some((w, rx)) = dump.as_mut() {
+                w.drain(rx)?;
+            }
             if last_flush.elapsed() > Duration::from_millis(500) {
                 if let Some(f) = csv.as_mut() {
                     f.flush()?;
+                }
+                if let Some((w, _)) = dump.as_mut() {
+                    std::io::Write::flush(w.get_mut())?;
                 }
                 last_flush = Instant::now();
             }
@@ -617,6 +656,12 @@ fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
         }
         if let Some(f) = csv.as_mut() {
             f.flush()?;
+        }
+        if let Some((mut w, mut rx)) = dump {
+            // The RT thread was joined before this thread was told to stop: everything it
+            // recorded is in the ring.
+            w.drain(&mut rx)?;
+            std::io::Write::flush(w.get_mut())?;
         }
         Ok(())
     };

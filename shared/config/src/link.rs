@@ -189,6 +189,10 @@ pub struct LinkSection {
     /// Serial port of the VAL II; "sim" means a `valii-sim` over a pseudo-terminal.
     pub port: String,
     pub profile: AlterProfile,
+    /// Record every byte of the line, both ways, into this pcapng file (a relative path is in
+    /// the run's folder), as `servo link --dump` does; none by default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dump: Option<String>,
 }
 
 impl Default for LinkSection {
@@ -196,6 +200,7 @@ impl Default for LinkSection {
         Self {
             port: "sim".into(),
             profile: AlterProfile::default(),
+            dump: None,
         }
     }
 }

@@ -73,30 +73,51 @@ pub fn replay(capture: &[Captured], profile: &AlterProfile) -> ReplayResult {
     take(&mut host, &mut ours);
     // The capture's corrections by tick, in the order it sent them.
     let mut next_captured = 0usize;
-    for c in capture
-        .iter()
-        .filter(|c| c.dir == Direction::FromController)
-    {
+    // What the captured host sent on its own (terminal commands, ALT_OFF) is sent again at its
+    // time, so that the replayed core's DDCMP numbering matches the controller's
+    // acknowledgements in the capture.
+    let mut host_stream = Decoder::new();
+    for c in capture {
         let _ = host.poll_timers(c.t_ns);
-        if host.on_bytes(c.t_ns, &c.bytes).is_err() {
-            continue;
-        }
-        while let Some(e) = host.poll_event() {
-            if let Event::Request { tick, .. } = e {
-                r.requests += 1;
-                // The correction the captured host sent for this tick (zero when it sent none).
-                let counts = captured[next_captured..]
-                    .iter()
-                    .position(|a| a.tick == tick)
-                    .map(|i| {
-                        next_captured += i + 1;
-                        captured[next_captured - 1].counts
-                    })
-                    .unwrap_or([0; 6]);
-                let mm_deg = units.to_mm_deg(&counts);
-                let correction = Correction::from_mm_deg(mm_deg);
-                if host.reply(c.t_ns, tick, &correction).is_ok() {
-                    r.replies += 1;
+        match c.dir {
+            Direction::ToController => {
+                host_stream.feed(&c.bytes, |m| {
+                    if let Decoded::Data { payload, .. } = m {
+                        match crate::alter::decode(payload) {
+                            Ok(AppMsg::Terminal(text)) => {
+                                let _ = host.send_terminal(c.t_ns, text);
+                            }
+                            Ok(AppMsg::Off) => {
+                                let _ = host.end_alter(c.t_ns);
+                            }
+                            _ => {}
+                        }
+                    }
+                });
+            }
+            Direction::FromController => {
+                if host.on_bytes(c.t_ns, &c.bytes).is_err() {
+                    take(&mut host, &mut ours);
+                    continue;
+                }
+                while let Some(e) = host.poll_event() {
+                    if let Event::Request { tick, .. } = e {
+                        r.requests += 1;
+                        // The correction the captured host sent for this tick (zero when it
+                        // sent none).
+                        let counts = captured[next_captured..]
+                            .iter()
+                            .position(|a| a.tick == tick)
+                            .map(|i| {
+                                next_captured += i + 1;
+                                captured[next_captured - 1].counts
+                            })
+                            .unwrap_or([0; 6]);
+                        let correction = Correction::from_mm_deg(units.to_mm_deg(&counts));
+                        if host.reply(c.t_ns, tick, &correction).is_ok() {
+                            r.replies += 1;
+                        }
+                    }
                 }
             }
         }

@@ -203,6 +203,7 @@ mod tests {
 
     #[test]
     fn the_documented_keys_are_kept() {
+        use serde::de::IgnoredAny;
         let mut r = RunReport {
             poses_back_after_kill_s: vec![Some(0.3), None],
             ..Default::default()
@@ -211,38 +212,43 @@ mod tests {
             p50: Some(1.0),
             ..Default::default()
         });
-        let v = serde_json::to_value(&r).unwrap();
-        for k in [
-            "duration_s",
-            "alter_ticks",
-            "replies",
-            "missed_replies",
-            "late_replies",
-            "reply_failures",
-            "pose_samples",
-            "poses_used",
-            "rejected_frames",
-            "vision_restarts",
-            "vision_kills",
-            "poses_back_after_kill_s",
-            "max_step_mm",
-            "max_step_deg",
-            "step_limit_mm",
-            "step_limit_deg",
-            "latency_us",
-            "tracking",
-            "rt",
-            "link",
-            "controller",
-            "alter_ended_by",
-            "failure",
-            "safety",
-            "arm_pose",
-        ] {
-            assert!(v.get(k).is_some(), "report.json lost its key {k}");
+        let text = serde_json::to_string(&r).unwrap();
+        // The documented keys, as an outside reader takes them: each must be there (an
+        // `IgnoredAny` field is required), whatever its value.
+        #[derive(serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Documented {
+            duration_s: IgnoredAny,
+            alter_ticks: IgnoredAny,
+            replies: IgnoredAny,
+            missed_replies: IgnoredAny,
+            late_replies: IgnoredAny,
+            reply_failures: IgnoredAny,
+            pose_samples: IgnoredAny,
+            poses_used: IgnoredAny,
+            rejected_frames: IgnoredAny,
+            vision_restarts: IgnoredAny,
+            vision_kills: IgnoredAny,
+            poses_back_after_kill_s: Vec<Option<f64>>,
+            max_step_mm: IgnoredAny,
+            max_step_deg: IgnoredAny,
+            step_limit_mm: IgnoredAny,
+            step_limit_deg: IgnoredAny,
+            latency_us: IgnoredAny,
+            tracking: IgnoredAny,
+            rt: IgnoredAny,
+            link: IgnoredAny,
+            controller: IgnoredAny,
+            alter_ended_by: IgnoredAny,
+            failure: IgnoredAny,
+            safety: IgnoredAny,
+            arm_pose: IgnoredAny,
         }
+        let d: Documented = serde_json::from_str(&text)
+            .unwrap_or_else(|e| panic!("report.json lost a documented key: {e}"));
         // A vision kill with no pose after it is null, as before.
-        assert!(v["poses_back_after_kill_s"][1].is_null());
+        assert_eq!(d.poses_back_after_kill_s, [Some(0.3), None]);
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
         let back: RunReport = serde_json::from_value(v).unwrap();
         assert_eq!(back, r);
     }

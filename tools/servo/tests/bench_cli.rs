@@ -4,6 +4,27 @@
 
 use std::process::Command;
 
+/// One row of `servo bench transport --json`, as its readers see it.
+#[derive(Debug, serde::Deserialize)]
+struct TransportRow {
+    transport: String,
+    wait: String,
+    bytes: u64,
+    count: u64,
+    p50_us: f64,
+    p99_us: f64,
+    max_us: f64,
+}
+
+fn rows(stdout: &[u8]) -> Vec<TransportRow> {
+    serde_json::from_slice(stdout).unwrap_or_else(|e| {
+        panic!(
+            "not the rows' JSON ({e}): {}",
+            String::from_utf8_lossy(stdout)
+        )
+    })
+}
+
 #[test]
 fn transport_json_lists_both_transports_for_each_size() {
     let out = Command::new(env!("CARGO_BIN_EXE_servo"))
@@ -24,22 +45,19 @@ fn transport_json_lists_both_transports_for_each_size() {
         out.status.success(),
         "servo bench transport failed: {stderr}"
     );
-    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
-    let rows = rows.as_array().expect("a list");
+    let rows = rows(&out.stdout);
     assert_eq!(rows.len(), 4, "{rows:?}");
     for t in ["iceoryx2", "unix-socket"] {
         for bytes in [65536u64, 1 << 20] {
             let r = rows
                 .iter()
-                .find(|r| r["transport"] == t && r["bytes"] == bytes)
+                .find(|r| r.transport == t && r.bytes == bytes)
                 .unwrap_or_else(|| panic!("no row for {t} at {bytes}: {rows:?}"));
-            assert_eq!(r["count"], 20, "{r}");
-            let (p50, p99, max) = (
-                r["p50_us"].as_f64().unwrap(),
-                r["p99_us"].as_f64().unwrap(),
-                r["max_us"].as_f64().unwrap(),
+            assert_eq!(r.count, 20, "{r:?}");
+            assert!(
+                r.p50_us > 0.0 && r.p50_us <= r.p99_us && r.p99_us <= r.max_us,
+                "{r:?}"
             );
-            assert!(p50 > 0.0 && p50 <= p99 && p99 <= max, "{r}");
         }
     }
 }
@@ -68,19 +86,15 @@ fn spin_wait_rows_carry_the_mode() {
         out.status.success(),
         "servo bench transport failed: {stderr}"
     );
-    let rows: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
-    let rows = rows.as_array().expect("a list");
+    let rows = rows(&out.stdout);
     assert_eq!(rows.len(), 4, "{rows:?}");
     for t in ["iceoryx2", "unix-socket"] {
         for w in ["event", "spin"] {
             let r = rows
                 .iter()
-                .find(|r| r["transport"] == t && r["wait"] == w)
+                .find(|r| r.transport == t && r.wait == w)
                 .unwrap_or_else(|| panic!("no row for {t}, {w} wait: {rows:?}"));
-            assert_eq!(
-                (r["bytes"].as_u64(), r["count"].as_u64()),
-                (Some(65536), Some(20))
-            );
+            assert_eq!((r.bytes, r.count), (65536, 20));
         }
     }
 }

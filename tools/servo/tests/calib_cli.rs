@@ -103,37 +103,20 @@ fn intrinsics_from_rendered_views_match_the_truth_and_opencv() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
-    let ours = &v["ours"];
-    let (fx, fy) = (
-        ours["fx"].as_f64().expect("fx"),
-        ours["fy"].as_f64().expect("fy"),
-    );
+    let v: IntrinsicsJson = parse(&out.stdout);
+    let ours = &v.ours;
+    let (fx, fy) = (ours.fx, ours.fy);
     assert!(
         (fx / 800.0 - 1.0).abs() < 0.01 && (fy / 800.0 - 1.0).abs() < 0.01,
-        "focal {fx} {fy} vs 800: {v}"
+        "focal {fx} {fy} vs 800: {v:?}"
     );
-    assert!(ours["rms_px"].as_f64().expect("rms") < 0.5, "{v}");
-    assert_eq!(
-        ours["images"].as_array().expect("images").len(),
-        12,
-        "{}",
-        v["rejected"]
-    );
-    let rejected = v["rejected"].as_array().expect("rejected");
-    assert_eq!(rejected.len(), 1, "{v}");
-    assert!(
-        rejected[0]["image"]
-            .as_str()
-            .expect("name")
-            .ends_with("blank.png")
-    );
-    if v.get("opencv").is_some() {
-        for d in v["focal_difference_percent"].as_array().expect("diff") {
-            assert!(
-                d.as_f64().expect("pct").abs() < 2.0,
-                "ours vs OpenCV's pipeline: {v}"
-            );
+    assert!(ours.rms_px < 0.5, "{v:?}");
+    assert_eq!(ours.images.len(), 12, "{:?}", v.rejected);
+    assert_eq!(v.rejected.len(), 1, "{v:?}");
+    assert!(v.rejected[0].image.ends_with("blank.png"), "{v:?}");
+    if v.opencv.is_some() {
+        for d in &v.focal_difference_percent {
+            assert!(d.abs() < 2.0, "ours vs OpenCV's pipeline: {v:?}");
         }
     }
     // The written file is a camera YAML the rest of the system reads.
@@ -199,40 +182,21 @@ fn hand_eye_recovers_a_known_transform_with_every_method() {
         .output()
         .expect("run");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
-    let results = v["results"].as_array().expect("results");
-    assert_eq!(results.len(), 5);
+    let v: HandEyeJson = parse(&o.stdout);
+    assert_eq!(v.results.len(), 5);
     let truth_r = g_h_c.rotation.scaled_axis();
-    for r in results {
-        let t: Vec<f64> = r["translation_m"]
-            .as_array()
-            .expect("t")
-            .iter()
-            .map(|x| x.as_f64().expect("num"))
-            .collect();
-        let rd: Vec<f64> = r["rotation_deg"]
-            .as_array()
-            .expect("r")
-            .iter()
-            .map(|x| x.as_f64().expect("num"))
-            .collect();
+    for r in &v.results {
+        let (t, rd) = (r.translation_m, r.rotation_deg);
         let dt = ((t[0] - 0.01).powi(2) + (t[1] + 0.02).powi(2) + (t[2] - 0.05).powi(2)).sqrt();
-        assert!(dt < 1e-3, "{}: translation off by {dt} m", r["method"]);
+        assert!(dt < 1e-3, "{}: translation off by {dt} m", r.method);
         for k in 0..3 {
             assert!(
                 (rd[k] - truth_r[k].to_degrees()).abs() < 0.05,
                 "{}: rotation {rd:?}",
-                r["method"]
+                r.method
             );
         }
-        assert!(
-            r["residual_mm"]
-                .as_array()
-                .expect("res")
-                .iter()
-                .all(|x| x.as_f64().expect("mm") < 1.0),
-            "{r}"
-        );
+        assert!(r.residual_mm.iter().all(|x| *x < 1.0), "{r:?}");
     }
     let yaml = fs::read_to_string(&out).expect("yaml written");
     assert!(
@@ -260,4 +224,50 @@ fn mismatched_pose_files_are_named() {
     assert!(!o.status.success());
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("c.txt:2: `x` is not a number"), "{e}");
+}
+
+/// `servo calib intrinsics --json`, the fields this test reads.
+#[derive(Debug, serde::Deserialize)]
+struct IntrinsicsJson {
+    ours: CameraJson,
+    rejected: Vec<RejectedJson>,
+    opencv: Option<serde::de::IgnoredAny>,
+    #[serde(default)]
+    focal_difference_percent: Vec<f64>,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct CameraJson {
+    fx: f64,
+    fy: f64,
+    rms_px: f64,
+    images: Vec<serde::de::IgnoredAny>,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct RejectedJson {
+    image: String,
+}
+
+/// `servo calib hand-eye --json`, the fields this test reads.
+#[derive(Debug, serde::Deserialize)]
+struct HandEyeJson {
+    results: Vec<HandEyeResult>,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct HandEyeResult {
+    method: String,
+    translation_m: [f64; 3],
+    rotation_deg: [f64; 3],
+    residual_mm: Vec<f64>,
+}
+
+fn parse<T: serde::de::DeserializeOwned>(stdout: &[u8]) -> T {
+    serde_json::from_slice(stdout).unwrap_or_else(|e| {
+        panic!(
+            "not the command's JSON ({e}): {}",
+            String::from_utf8_lossy(stdout)
+        )
+    })
 }

@@ -139,16 +139,26 @@ fn collects_pairs_from_the_running_system_and_calibrates() {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    let v: serde_json::Value = serde_json::from_slice(&output.stdout).expect("json");
-    assert_eq!(v["pairs"].as_u64(), Some(6), "{v}");
-    let t: Vec<f64> = v["results"][0]["translation_m"]
-        .as_array()
-        .expect("t")
-        .iter()
-        .map(|x| x.as_f64().expect("num"))
-        .collect();
+    /// `servo calib hand-eye --json`, the fields this test reads.
+    #[derive(Debug, serde::Deserialize)]
+    struct HandEyeJson {
+        pairs: u64,
+        results: Vec<HandEyeResult>,
+    }
+    #[derive(Debug, serde::Deserialize)]
+    struct HandEyeResult {
+        translation_m: [f64; 3],
+    }
+    let v: HandEyeJson = serde_json::from_slice(&output.stdout).unwrap_or_else(|e| {
+        panic!(
+            "not the JSON ({e}): {}",
+            String::from_utf8_lossy(&output.stdout)
+        )
+    });
+    assert_eq!(v.pairs, 6, "{v:?}");
+    let t = v.results[0].translation_m;
     let dt = ((t[0] - 0.01).powi(2) + (t[1] + 0.02).powi(2) + (t[2] - 0.05).powi(2)).sqrt();
-    assert!(dt < 1e-3, "translation off by {dt} m: {v}");
+    assert!(dt < 1e-3, "translation off by {dt} m: {v:?}");
     assert_eq!(
         std::fs::read_to_string(&rp)
             .expect("robot poses written")

@@ -15,29 +15,80 @@ fn servo(args: &[&str]) -> (bool, String, String) {
     )
 }
 
-fn json(args: &[&str]) -> serde_json::Value {
+fn json<T: serde::de::DeserializeOwned>(args: &[&str]) -> T {
     let (ok, out, err) = servo(args);
     assert!(ok, "servo {args:?} failed: {err}");
     serde_json::from_str(&out).unwrap_or_else(|e| panic!("servo {args:?}: not JSON ({e}): {out}"))
 }
 
+/// `servo design ... --json`, the fields these tests read.
+#[derive(Debug, serde::Deserialize)]
+struct DesignJson {
+    numerator: Vec<f64>,
+    denominator: Vec<f64>,
+    #[serde(default)]
+    closed_loop_poles: Vec<[f64; 2]>,
+}
+
+/// The step metrics of `servo simulate --json`.
+#[derive(Debug, serde::Deserialize)]
+#[allow(dead_code)]
+struct StepJson {
+    overshoot_pct: f64,
+    settling_time_s: f64,
+    rise_time_s: f64,
+    steady_state_error: f64,
+}
+
+/// The tracking metrics of `servo simulate --json`.
+#[derive(Debug, serde::Deserialize)]
+#[allow(dead_code)]
+struct TrackingJson {
+    rms_error: f64,
+    max_error: f64,
+    steady_state_error: f64,
+}
+
+#[derive(Debug, serde::Deserialize)]
+#[allow(dead_code)]
+struct Simulated<M> {
+    metrics: M,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct Step6 {
+    translation: StepJson,
+    rotation: StepJson,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct Units6 {
+    translation: String,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct Simulated6 {
+    metrics: Step6,
+    units: Units6,
+}
+
 #[test]
 fn design_pole_placement_json() {
-    let v = json(&[
+    let v: DesignJson = json(&[
         "design",
         "pole-placement",
         "--poles",
         "0.15, 0.36+0.15i, 0.36-0.15i, 0.17+0.175i, 0.17-0.175i",
         "--json",
     ]);
-    assert_eq!(v["numerator"].as_array().unwrap().len(), 3);
-    assert_eq!(v["denominator"][0], 1.0);
-    let poles = v["closed_loop_poles"].as_array().unwrap();
+    assert_eq!(v.numerator.len(), 3);
+    assert_eq!(v.denominator[0], 1.0);
+    let poles = &v.closed_loop_poles;
     assert_eq!(poles.len(), 5);
     let has = |re: f64, im: f64| {
-        poles.iter().any(|p| {
-            (p[0].as_f64().unwrap() - re).abs() < 1e-9 && (p[1].as_f64().unwrap() - im).abs() < 1e-9
-        })
+        poles
+            .iter()
+            .any(|p| (p[0] - re).abs() < 1e-9 && (p[1] - im).abs() < 1e-9)
     };
     assert!(
         has(0.15, 0.0)
@@ -45,10 +96,10 @@ fn design_pole_placement_json() {
             && has(0.36, -0.15)
             && has(0.17, 0.175)
             && has(0.17, -0.175),
-        "{v}"
+        "{v:?}"
     );
     // Another plant.
-    let v = json(&[
+    let v: DesignJson = json(&[
         "design",
         "pole-placement",
         "--plant",
@@ -57,23 +108,17 @@ fn design_pole_placement_json() {
         "0.2, 0.3, 0.4",
         "--json",
     ]);
-    assert_eq!(v["closed_loop_poles"].as_array().unwrap().len(), 3);
+    assert_eq!(v.closed_loop_poles.len(), 3);
 }
 
 #[test]
 fn design_smith_json() {
-    let v = json(&[
+    let v: DesignJson = json(&[
         "design", "smith", "--a", "7", "--b", "1", "--k", "0.08", "--json",
     ]);
     let d = 1.0 + 7.0 * 0.08;
-    let num = v["numerator"].as_array().unwrap();
-    assert!((num[0].as_f64().unwrap() - 0.08 / d).abs() < 1e-12);
-    let den: Vec<f64> = v["denominator"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    assert!((v.numerator[0] - 0.08 / d).abs() < 1e-12);
+    let den = &v.denominator;
     let want = [1.0, (0.08 - 1.0) / d, -0.56 / d, -0.08 / d];
     for (g, w) in den.iter().zip(want) {
         assert!((g - w).abs() < 1e-12, "{den:?}");
@@ -82,7 +127,8 @@ fn design_smith_json() {
 
 #[test]
 fn simulate_json_shapes() {
-    let v = json(&[
+    // Each shape reads into its struct: every metric present, and a number.
+    let _: Simulated<StepJson> = json(&[
         "simulate",
         "--controller",
         "pole-placement",
@@ -92,15 +138,7 @@ fn simulate_json_shapes() {
         "design",
         "--json",
     ]);
-    for k in [
-        "overshoot_pct",
-        "settling_time_s",
-        "rise_time_s",
-        "steady_state_error",
-    ] {
-        assert!(v["metrics"][k].is_number(), "{k}: {v}");
-    }
-    let v = json(&[
+    let _: Simulated<TrackingJson> = json(&[
         "simulate",
         "--controller",
         "tracking",
@@ -112,10 +150,7 @@ fn simulate_json_shapes() {
         "4",
         "--json",
     ]);
-    for k in ["rms_error", "max_error", "steady_state_error"] {
-        assert!(v["metrics"][k].is_number(), "{k}: {v}");
-    }
-    let v = json(&[
+    let v: Simulated6 = json(&[
         "simulate",
         "--controller",
         "smith",
@@ -125,12 +160,9 @@ fn simulate_json_shapes() {
         "multirate",
         "--json",
     ]);
-    assert!(
-        v["metrics"]["translation"]["settling_time_s"].is_number(),
-        "{v}"
-    );
-    assert!(v["metrics"]["rotation"]["overshoot_pct"].is_number(), "{v}");
-    assert_eq!(v["units"]["translation"], "mm");
+    assert!(v.metrics.translation.settling_time_s.is_finite(), "{v:?}");
+    assert!(v.metrics.rotation.overshoot_pct.is_finite(), "{v:?}");
+    assert_eq!(v.units.translation, "mm");
 }
 
 #[test]

@@ -30,27 +30,15 @@ fn a_short_run_prints_consistent_json_and_writes_its_log() {
     if !stderr.is_empty() {
         eprintln!("servo jitter said (degraded runs are fine here): {stderr}");
     }
-    let v: serde_json::Value =
-        serde_json::from_slice(&out.stdout).expect("stdout is one JSON object");
-    let get = |k: &str| {
-        v[k].as_f64()
-            .unwrap_or_else(|| panic!("key {k} missing or not a number in {v}"))
-    };
-    let (min, avg, p50, p99, p999, max) = (
-        get("min_us"),
-        get("avg_us"),
-        get("p50_us"),
-        get("p99_us"),
-        get("p999_us"),
-        get("max_us"),
-    );
+    let v = parse(&out.stdout);
+    let (min, avg, p50, p99, p999, max) =
+        (v.min_us, v.avg_us, v.p50_us, v.p99_us, v.p999_us, v.max_us);
     assert!(
         min <= p50 && p50 <= p99 && p99 <= p999 && p999 <= max,
-        "percentiles out of order: {v}"
+        "percentiles out of order: {v:?}"
     );
-    assert!(min <= avg && avg <= max, "{v}");
-    let samples = v["samples"].as_u64().expect("samples");
-    let overruns = v["overruns"].as_u64().expect("overruns");
+    assert!(min <= avg && avg <= max, "{v:?}");
+    let (samples, overruns) = (v.samples, v.overruns);
     // 300 periods of 1 ms; each overrun skips a period.
     assert!(
         samples + overruns >= 250 && samples + overruns <= 301,
@@ -81,9 +69,9 @@ fn a_configured_load_runs_and_is_reported() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
-    assert_eq!(v["load"].as_str(), Some("memory x2"), "{v}");
-    assert!(v["samples"].as_u64().expect("samples") > 0);
+    let v = parse(&out.stdout);
+    assert_eq!(v.load.as_deref(), Some("memory x2"), "{v:?}");
+    assert!(v.samples > 0);
 }
 
 #[test]
@@ -144,4 +132,27 @@ fn a_run_killed_midway_leaves_a_log_readable_to_its_last_interval() {
         "{} samples in at least 2 s of 1 ms wake-ups",
         total.len()
     );
+}
+
+/// `servo jitter --json`, as its readers see it (the fields this test reads).
+#[derive(Debug, serde::Deserialize)]
+struct JitterJson {
+    min_us: f64,
+    avg_us: f64,
+    p50_us: f64,
+    p99_us: f64,
+    p999_us: f64,
+    max_us: f64,
+    samples: u64,
+    overruns: u64,
+    load: Option<String>,
+}
+
+fn parse(stdout: &[u8]) -> JitterJson {
+    serde_json::from_slice(stdout).unwrap_or_else(|e| {
+        panic!(
+            "not the jitter JSON ({e}): {}",
+            String::from_utf8_lossy(stdout)
+        )
+    })
 }

@@ -86,20 +86,35 @@ fn measures_the_request_period_and_the_skipped_tick_without_answering() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
-    let requests = v["requests"].as_u64().expect("requests");
+    let v: SerialJson = serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "not the JSON ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    });
+    let requests = v.requests;
     // About 54 in 1.5 s; a busy machine may hand over a backlog the writer queued before the
     // command opened the line, never more than was sent. The period itself is judged below.
     assert!(
         (30..=u64::from(sent)).contains(&requests),
-        "{requests} requests in 1.5 s at 28 ms, {sent} sent: {v}"
+        "{requests} requests in 1.5 s at 28 ms, {sent} sent: {v:?}"
     );
-    assert_eq!(v["skipped_ticks"].as_u64(), Some(1), "{v}");
-    assert_eq!(v["bad_frames"].as_u64(), Some(0), "{v}");
-    let p50 = v["period_p50_us"].as_f64().expect("p50");
+    assert_eq!(v.skipped_ticks, 1, "{v:?}");
+    assert_eq!(v.bad_frames, 0, "{v:?}");
+    let p50 = v.period_p50_us;
     assert!(
         (24_000.0..=32_000.0).contains(&p50),
-        "period p50 {p50} us, expected about 28000: {v}"
+        "period p50 {p50} us, expected about 28000: {v:?}"
     );
-    assert!(v["jitter_p50_us"].as_f64().expect("jitter") < 4000.0, "{v}");
+    assert!(v.jitter_p50_us < 4000.0, "{v:?}");
+}
+
+/// `servo jitter --serial --json`, as its readers see it (the fields this test reads).
+#[derive(Debug, serde::Deserialize)]
+struct SerialJson {
+    requests: u64,
+    skipped_ticks: u64,
+    bad_frames: u64,
+    period_p50_us: f64,
+    jitter_p50_us: f64,
 }

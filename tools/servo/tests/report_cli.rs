@@ -29,6 +29,23 @@ fn run_ok(cmd: &mut Command) -> String {
     String::from_utf8(out.stdout).expect("utf-8")
 }
 
+/// One line of `servo report --json`, as its readers see it.
+#[derive(Debug, serde::Deserialize)]
+struct ReportJson {
+    file: String,
+    tag: Option<String>,
+    count: u64,
+    min: u64,
+    p50: u64,
+    p99: u64,
+    p999: u64,
+    max: u64,
+}
+
+fn parse(line: &str) -> ReportJson {
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("not a report line ({e}): {line}"))
+}
+
 #[test]
 fn json_has_the_hand_checked_figures_one_object_per_log() {
     let out = run_ok(
@@ -37,39 +54,31 @@ fn json_has_the_hand_checked_figures_one_object_per_log() {
             .arg(python_log())
             .arg(fixture("servo-jitter.hlog")),
     );
-    let lines: Vec<serde_json::Value> = out
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("one JSON object a line"))
-        .collect();
+    let lines: Vec<ReportJson> = out.lines().map(parse).collect();
     assert_eq!(lines.len(), 2);
     let p = &lines[0];
-    assert!(
-        p["file"]
-            .as_str()
-            .expect("file")
-            .ends_with("python-hdrh.hlog")
-    );
-    for (k, v) in [
-        ("count", 1010),
-        ("min", 1),
-        ("p50", 505),
-        ("p99", 1000),
-        ("p999", 5003),
-        ("max", 5003),
+    assert!(p.file.ends_with("python-hdrh.hlog"), "{p:?}");
+    for (k, got, want) in [
+        ("count", p.count, 1010),
+        ("min", p.min, 1),
+        ("p50", p.p50, 505),
+        ("p99", p.p99, 1000),
+        ("p999", p.p999, 5003),
+        ("max", p.max, 5003),
     ] {
-        assert_eq!(p[k].as_u64(), Some(v), "{k} in {p}");
+        assert_eq!(got, want, "{k} in {p:?}");
     }
     // The jitter log: what hdr-histogram-js reports for it.
     let j = &lines[1];
-    for (k, v) in [
-        ("count", 1999),
-        ("min", 12760),
-        ("p50", 22303),
-        ("p99", 63647),
-        ("p999", 255615),
-        ("max", 262911),
+    for (k, got, want) in [
+        ("count", j.count, 1999),
+        ("min", j.min, 12760),
+        ("p50", j.p50, 22303),
+        ("p99", j.p99, 63647),
+        ("p999", j.p999, 255615),
+        ("max", j.max, 262911),
     ] {
-        assert_eq!(j[k].as_u64(), Some(v), "{k} in {j}");
+        assert_eq!(got, want, "{k} in {j:?}");
     }
 }
 
@@ -133,11 +142,8 @@ fn tags_are_chosen_or_named() {
             .args(["report", "--json", "--tag", "B"])
             .arg(python_log()),
     );
-    let v: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
-    assert_eq!(
-        (v["count"].as_u64(), v["min"].as_u64(), v["tag"].as_str()),
-        (Some(3), Some(42), Some("B"))
-    );
+    let v = parse(out.trim());
+    assert_eq!((v.count, v.min, v.tag.as_deref()), (3, 42, Some("B")));
     let out = servo()
         .args(["report", "--tag", "nope"])
         .arg(python_log())
@@ -167,10 +173,10 @@ fn a_truncated_log_is_read_up_to_its_last_complete_interval() {
         String::from_utf8_lossy(&out.stderr).contains("is incomplete"),
         "a notice on stderr"
     );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let v = parse(String::from_utf8_lossy(&out.stdout).trim());
     assert_eq!(
-        v["count"].as_u64(),
-        Some(964 + 1003),
+        v.count,
+        964 + 1003,
         "the last interval (32 samples) was cut"
     );
 }

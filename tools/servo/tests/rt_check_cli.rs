@@ -169,7 +169,22 @@ fn bad_machine(root: &Path) {
     );
 }
 
-fn rt_check(root: &Path, extra: &[&str]) -> (i32, serde_json::Value) {
+/// `servo rt-check --json`, as its readers see it (the fields this test reads).
+#[derive(Debug, serde::Deserialize)]
+struct RtCheckJson {
+    findings: Vec<FindingJson>,
+    fixed: Vec<String>,
+    pass: usize,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct FindingJson {
+    item: String,
+    status: String,
+    detail: String,
+}
+
+fn rt_check(root: &Path, extra: &[&str]) -> (i32, RtCheckJson) {
     let out = Command::new(env!("CARGO_BIN_EXE_servo"))
         .args(["rt-check", "--json", "--serial", "/dev/ttyUSB0", "--config"])
         .arg(root.join("servo.toml"))
@@ -188,17 +203,13 @@ fn rt_check(root: &Path, extra: &[&str]) -> (i32, serde_json::Value) {
     (out.status.code().expect("exit code"), v)
 }
 
-fn status<'a>(v: &'a serde_json::Value, item: &str) -> (&'a str, &'a str) {
-    let f = v["findings"]
-        .as_array()
-        .expect("findings")
+fn status<'a>(v: &'a RtCheckJson, item: &str) -> (&'a str, &'a str) {
+    let f = v
+        .findings
         .iter()
-        .find(|f| f["item"] == item)
-        .unwrap_or_else(|| panic!("no item {item} in {v}"));
-    (
-        f["status"].as_str().expect("status"),
-        f["detail"].as_str().expect("detail"),
-    )
+        .find(|f| f.item == item)
+        .unwrap_or_else(|| panic!("no item {item} in {v:?}"));
+    (f.status.as_str(), f.detail.as_str())
 }
 
 #[test]
@@ -206,18 +217,10 @@ fn a_fit_machine_passes_every_item() {
     let dir = tempfile::tempdir().expect("tempdir");
     good_machine(dir.path());
     let (code, v) = rt_check(dir.path(), &[]);
-    let not_pass: Vec<_> = v["findings"]
-        .as_array()
-        .expect("findings")
-        .iter()
-        .filter(|f| f["status"] != "PASS")
-        .collect();
+    let not_pass: Vec<_> = v.findings.iter().filter(|f| f.status != "PASS").collect();
     assert!(not_pass.is_empty(), "{not_pass:#?}");
     assert_eq!(code, 0);
-    assert_eq!(
-        v["pass"].as_u64(),
-        Some(v["findings"].as_array().expect("findings").len() as u64)
-    );
+    assert_eq!(v.pass, v.findings.len());
 }
 
 #[test]
@@ -310,11 +313,7 @@ fn fix_writes_the_fixable_items_and_checks_again() {
     // What needs a reboot or a limit is left and still fails.
     assert_eq!(status(&v, "kernel").0, "FAIL");
     assert_eq!(code, 1);
-    assert!(
-        v["fixed"].as_array().expect("fixed").len() >= 6,
-        "{}",
-        v["fixed"]
-    );
+    assert!(v.fixed.len() >= 6, "{:?}", v.fixed);
 }
 
 #[test]

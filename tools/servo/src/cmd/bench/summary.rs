@@ -77,42 +77,69 @@ pub fn read_all(dir: &Path) -> anyhow::Result<Vec<BenchRow>> {
     Ok(rows)
 }
 
+/// The parts of criterion's `estimates.json` the summary reads.
+#[derive(Debug, serde::Deserialize)]
+struct Estimates {
+    median: Estimate,
+    mean: Estimate,
+    std_dev: Estimate,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct Estimate {
+    point_estimate: f64,
+    confidence_interval: Interval,
+}
+
+#[derive(Debug, serde::Deserialize)]
+struct Interval {
+    lower_bound: f64,
+    upper_bound: f64,
+}
+
+/// The part of criterion's `benchmark.json` the summary reads.
+#[derive(Debug, serde::Deserialize)]
+struct Benchmark {
+    full_id: String,
+}
+
 /// One `new/estimates.json`.
 pub fn read_one(path: &Path, root: &Path) -> anyhow::Result<BenchRow> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let e: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let e: Estimates = serde_path_to_error::deserialize(&mut serde_json::Deserializer::from_str(
+        &text,
+    ))
+    .map_err(|e| {
+        anyhow::anyhow!(
+            "{}: not criterion's estimates: no number at {}: {}",
+            path.display(),
+            e.path(),
+            e.inner()
+        )
+    })?;
     let new = path.parent().context("estimates.json has a folder")?;
     let id = std::fs::read_to_string(new.join("benchmark.json"))
         .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|b| b["full_id"].as_str().map(str::to_string))
+        .and_then(|t| serde_json::from_str::<Benchmark>(&t).ok())
+        .map(|b| b.full_id)
         .unwrap_or_else(|| {
             // The folder path below the root, without `new`.
             new.parent()
                 .and_then(|p| p.strip_prefix(root).ok())
                 .map_or_else(|| new.display().to_string(), |p| p.display().to_string())
         });
-    let num = |k: &[&str]| -> anyhow::Result<f64> {
-        let mut v = &e;
-        for s in k {
-            v = &v[*s];
-        }
-        v.as_f64()
-            .with_context(|| format!("{}: no number at {}", path.display(), k.join(".")))
-    };
     let measured = std::fs::metadata(path)
         .and_then(|m| m.modified())
         .map(|t| humantime::format_rfc3339_seconds(t).to_string())
         .unwrap_or_default();
     Ok(BenchRow {
         id,
-        median_ns: num(&["median", "point_estimate"])?,
-        median_lo_ns: num(&["median", "confidence_interval", "lower_bound"])?,
-        median_hi_ns: num(&["median", "confidence_interval", "upper_bound"])?,
-        mean_ns: num(&["mean", "point_estimate"])?,
-        std_dev_ns: num(&["std_dev", "point_estimate"])?,
+        median_ns: e.median.point_estimate,
+        median_lo_ns: e.median.confidence_interval.lower_bound,
+        median_hi_ns: e.median.confidence_interval.upper_bound,
+        mean_ns: e.mean.point_estimate,
+        std_dev_ns: e.std_dev.point_estimate,
         measured,
     })
 }
@@ -201,7 +228,7 @@ mod tests {
         std::fs::write(d.join("estimates.json"), r#"{"median": {}}"#).unwrap();
         let e = format!("{:#}", read_all(root.path()).unwrap_err());
         assert!(
-            e.contains("estimates.json") && e.contains("median.point_estimate"),
+            e.contains("estimates.json") && e.contains("median") && e.contains("point_estimate"),
             "{e}"
         );
         let e = format!("{:#}", read_all(&root.path().join("nope")).unwrap_err());

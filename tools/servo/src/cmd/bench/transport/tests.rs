@@ -61,21 +61,25 @@ fn the_table_states_both_ratios_per_wait_mode() {
 
 #[test]
 fn json_rows_have_the_issue_fields_and_the_wait_mode() {
-    let v = serde_json::to_value(row(Transport::UnixSocket, WaitMode::Spin, 65536, 1.0)).unwrap();
-    for k in [
-        "transport",
-        "bytes",
-        "p50_us",
-        "p99_us",
-        "max_us",
-        "count",
-        "wait",
-    ] {
-        assert!(v.get(k).is_some(), "{k} missing in {v}");
+    /// The row as an outside reader sees it: the issue's fields and the wait mode.
+    #[derive(Debug, serde::Deserialize)]
+    #[allow(dead_code)]
+    struct Read {
+        transport: String,
+        bytes: u64,
+        p50_us: f64,
+        p99_us: f64,
+        max_us: f64,
+        count: u64,
+        wait: String,
     }
-    assert_eq!(v["transport"], "unix-socket");
-    assert_eq!(v["wait"], "spin");
-    assert_eq!(v["count"], 10);
+    let text =
+        serde_json::to_string(&row(Transport::UnixSocket, WaitMode::Spin, 65536, 1.0)).unwrap();
+    let v: Read = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}: {text}"));
+    assert_eq!(
+        (v.transport.as_str(), v.wait.as_str(), v.count),
+        ("unix-socket", "spin", 10)
+    );
 }
 
 #[derive(Debug, clap::Parser)]
