@@ -130,11 +130,16 @@ fn restart_vision_while_servoing_then_stop_cleanly() {
     let vision = vision_pid(&status(&cfg).unwrap()).expect("a vision pid") as i32;
     // SAFETY: kill(2) on the vision process of the system this test started.
     unsafe { libc::kill(vision, libc::SIGSTOP) };
-    std::thread::sleep(Duration::from_millis(1500));
-    let (ok, said) = command("arm");
+    // Once the last pose is older than the pose timeout, arming is refused, with the reason.
+    let mut said = String::new();
+    let refused = wait_for(Duration::from_secs(30), || {
+        let (ok, s) = command("arm");
+        said = s;
+        !ok
+    });
     // SAFETY: as above.
     unsafe { libc::kill(vision, libc::SIGCONT) };
-    assert!(!ok, "servo arm with no target in view: {said}");
+    assert!(refused, "servo arm with no target in view: {said}");
     assert!(
         said.contains("refused: the target is not in view"),
         "{said}"
