@@ -10,7 +10,8 @@
 //! the simulator: the gripper pose control models is that frame in the arm's base frame.
 //!
 //! Real-time contract: no allocation, no panic (the inverse kinematics is closed form on the
-//! stack); at most 13 solutions of it per tick.
+//! stack); one solution of it per tick while the arm is inside its limits, at most 14 when a
+//! correction has to be cut.
 
 use servo_config::safety::SafetySection;
 use servo_geometry::Transform;
@@ -180,13 +181,19 @@ impl ArmGuard {
         if !self.active {
             return (*c, None);
         }
+        // The usual tick: the next set point is inside, one inverse kinematics.
+        let full = self.margins(&c.apply(w_h_g));
+        if let Some(m) = full.filter(Margins::inside) {
+            self.note(&m);
+            return (*c, None);
+        }
+        // Outside (or no solution): allowed only back towards the inside of where it is now.
         let now = self.margins(w_h_g);
         let ok = |m: &Option<Margins>| match (m, &now) {
             (Some(m), _) if m.inside() => true,
             (Some(m), Some(before)) => m.no_worse_than(before),
             _ => false,
         };
-        let full = self.margins(&c.apply(w_h_g));
         if ok(&full) {
             if let Some(m) = full {
                 self.note(&m);
