@@ -1,7 +1,9 @@
 //! The arm's own limits on every correction: the next set point (the gripper's modelled pose
 //! plus this tick's correction) must have a joint solution inside the configured joint ranges
 //! (`safety.joint_limits_deg`, less `safety.joint_margin_deg`), away from the wrist singularity
-//! (`|theta5|` at least `safety.wrist_singularity_deg`), and its orientation within
+//! (`|theta5|` at least `safety.wrist_singularity_deg`, plus the same margin: the arm follows
+//! its set point with a lag, and the set point is rounded to the profile's units), and its
+//! orientation within
 //! `safety.orientation_cone_deg` of the start's. A correction that would cross one is cut to the
 //! largest share of it that keeps the arm inside (by bisection); a set point already outside
 //! (a start near a limit) may only move back in.
@@ -119,7 +121,7 @@ impl ArmGuard {
         };
         let mut g = Self {
             ranges_rad,
-            wrist_rad: s.wrist_singularity_deg.to_radians(),
+            wrist_rad: (s.wrist_singularity_deg + s.joint_margin_deg).to_radians(),
             cone_rad: s.orientation_cone_deg.to_radians(),
             start: *w_h_g0,
             joints,
@@ -294,7 +296,8 @@ mod tests {
         }
         assert!(cut > 0, "the guard never cut");
         let m = g.margins_seen();
-        assert!(m.min_abs_theta5_deg >= 30.0 - 1e-3, "{m:?}");
+        // Kept the margin (2 degrees by default) away from the limit, too.
+        assert!(m.min_abs_theta5_deg >= 32.0 - 1e-3, "{m:?}");
     }
 
     #[test]

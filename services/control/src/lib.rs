@@ -10,10 +10,13 @@
 //!   spread over the 28 ms ticks; our tracking controller on the same interface.
 //! - [`sim`]: the design model, the multi-rate six-coordinate simulation, scenarios and metrics.
 //!
-//! The real-time process (`safety`, `arm_guard`, `arming`, `rt_loop`, `main.rs`) is built on
+//! The real-time process (`safety`, `arm_guard`, `arming`, `arm_pose`, `rt_loop`, `main.rs`) is
+//! built on
 //! [`ControlCore`].
 
+pub mod alter_wire;
 pub mod arm_guard;
+pub mod arm_pose;
 pub mod arming;
 pub mod design;
 pub mod discrete;

@@ -28,13 +28,14 @@ use clap::Parser;
 use servo_config::{SystemConfig, control::Arming, link::AlterStart};
 use servo_control::{
     ControlCore, WorldCorrection,
+    alter_wire::AlterWire,
     arming::ArmRequest,
     rt_loop::{AlterLink, LinkInput, RtCounters, RtLoop, RtMetrics, RtParts},
 };
 use servo_geometry::Transform;
 use servo_latency::{LatencyLogBuilder, MetricSpec};
 use servo_link::{Event, alter::STATUS_PREV_MISSED, driver::HostDriver};
-use servo_messages::{ControlTelemetryV1, PoseSampleV1, ipc};
+use servo_messages::{ArmReadingV1, ControlTelemetryV1, PoseSampleV1, ipc};
 use servo_report::{AlterEnd, EndedBy, LatencyMetric};
 use servo_rt::monotonic_ns;
 
@@ -72,6 +73,44 @@ fn main() -> ExitCode {
 /// The host driver, seen by the RT loop.
 struct DriverLink {
     driver: HostDriver,
+    /// Terminal text received since the last WHERE was asked (fixed, made before the loop).
+    term: Box<[u8]>,
+    term_len: usize,
+    where_answer: servo_config::link::WhereAnswer,
+    /// The profile's frame and mode, and the controller's commanded set point.
+    wire: AlterWire,
+}
+
+impl DriverLink {
+    fn new(
+        driver: HostDriver,
+        profile: &servo_config::link::AlterProfile,
+        start: &Transform,
+    ) -> Self {
+        Self {
+            driver,
+            term: vec![0u8; 2048].into_boxed_slice(),
+            term_len: 0,
+            where_answer: profile.where_answer,
+            wire: AlterWire::new(profile, start),
+        }
+    }
+
+    /// Moves the driver's terminal text into `term`; when full, the older half goes.
+    fn drain_terminal(&mut self) {
+        loop {
+            if self.term_len == self.term.len() {
+                let half = self.term.len() / 2;
+                self.term.copy_within(half.., 0);
+                self.term_len -= half;
+            }
+            let n = self.driver.read_terminal(&mut self.term[self.term_len..]);
+            if n == 0 {
+                return;
+            }
+            self.term_len += n;
+        }
+    }
 }
 
 impl AlterLink for DriverLink {
@@ -95,12 +134,24 @@ impl AlterLink for DriverLink {
         }
     }
 
-    fn reply(&mut self, tick: u16, c: &WorldCorrection) -> bool {
-        let lc = servo_link::correction::Correction {
-            translation_m: [c.translation.x, c.translation.y, c.translation.z],
-            rotation_rad: [c.rotation.x, c.rotation.y, c.rotation.z],
-        };
-        self.driver.reply(tick, &lc).is_ok()
+    fn reply(&mut self, tick: u16, c: &WorldCorrection) -> Option<WorldCorrection> {
+        let lc = self.wire.encode(c);
+        let q = self.driver.reply(tick, &lc).ok()?;
+        Some(self.wire.sent(&q.counts))
+    }
+
+    fn ask_arm_pose(&mut self) -> bool {
+        self.term_len = 0;
+        self.driver
+            .send_terminal(servo_control::arm_pose::COMMAND)
+            .is_ok()
+    }
+
+    fn arm_answer(&mut self) -> Option<servo_link::where_answer::WhereReading> {
+        self.drain_terminal();
+        let r = servo_link::where_answer::parse(&self.term[..self.term_len], self.where_answer)?;
+        self.term_len = 0;
+        Some(r)
     }
 
     fn end_alter(&mut self) {
@@ -122,9 +173,10 @@ fn read_start_pose(
     driver: &mut HostDriver,
     profile: &servo_config::link::AlterProfile,
     within: Duration,
-) -> anyhow::Result<Transform> {
+) -> anyhow::Result<(Transform, u64)> {
     let until = monotonic_ns() + within.as_nanos() as u64;
     let mut asked = false;
+    let mut asked_ns = 0;
     let mut text: Vec<u8> = Vec::with_capacity(1024);
     let mut chunk = [0u8; 256];
     while monotonic_ns() < until {
@@ -138,6 +190,7 @@ fn read_start_pose(
                 .send_terminal(b"WHERE\r")
                 .map_err(|e| anyhow::anyhow!("sending WHERE: {e}"))?;
             asked = true;
+            asked_ns = monotonic_ns();
         }
         loop {
             let n = driver.read_terminal(&mut chunk);
@@ -148,11 +201,30 @@ fn read_start_pose(
         }
         if let Some(r) = servo_link::where_answer::parse(&text, profile.where_answer) {
             let q = r.joints_deg.map(f64::to_radians);
+            let tool = servo_geometry::transform_deg(
+                profile.tool.translation_m,
+                profile.tool.rotation_deg,
+            );
+            let pose = servo_kinematics::fk(&q) * tool;
+            if !servo_control::arm_pose::location_matches(&r.location, &pose) {
+                let p = pose.translation.vector * 1e3;
+                bail!(
+                    "the VAL TOOL in force is not link.profile.tool ({:?}): WHERE printed X Y Z = {:.1} {:.1} {:.1} mm, but the forward kinematics of its joints {:?} degrees times that TOOL give {:.1} {:.1} {:.1} mm. Set link.profile.tool to the TOOL the VAL program uses (and control.hand_eye to that frame), ALTER not started",
+                    profile.tool,
+                    r.location[0],
+                    r.location[1],
+                    r.location[2],
+                    r.joints_deg,
+                    p.x,
+                    p.y,
+                    p.z
+                );
+            }
             eprintln!(
                 "servo-control: the arm's start pose from WHERE: joints {:?} degrees",
                 r.joints_deg
             );
-            return Ok(servo_kinematics::fk(&q));
+            return Ok((pose, asked_ns));
         }
     }
     bail!(
@@ -223,10 +295,11 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     // The wait-free paths into and out of the RT thread.
     let (pose_in, pose_out) = triple_buffer::triple_buffer(&PoseSampleV1::default());
     let (tele_tx, tele_rx) = rtrb::RingBuffer::<ControlTelemetryV1>::new(4096);
+    let (arm_tx, arm_rx) = rtrb::RingBuffer::<ArmReadingV1>::new(64);
     let counters = Arc::new(RtCounters::default());
 
     // The IPC thread: it also gives the arm's start pose when valii-sim publishes it.
-    let (start_tx, start_rx) = mpsc::channel::<Option<Transform>>();
+    let (start_tx, start_rx) = mpsc::channel::<Option<(Transform, u64)>>();
     let ipc_stop = Arc::new(AtomicBool::new(false));
     // The line's bytes into a capture, when `link.dump` asks for one: the RT thread records
     // through a wait-free ring, the IPC thread writes the file.
@@ -262,6 +335,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                         prefix,
                         pose_in,
                         tele_rx,
+                        arm_rx,
                         csv_path,
                         start_tx,
                         robot_wait: wait,
@@ -273,11 +347,11 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             })
             .context("starting the IPC thread")?
     };
-    let w_h_g0 = match start_rx.recv_timeout(Duration::from_secs_f64(args.robot_state_wait_s + 5.0))
-    {
-        Ok(Some(h)) => Some(h),
-        _ => None,
-    };
+    let (w_h_g0, start_pose_ns) =
+        match start_rx.recv_timeout(Duration::from_secs_f64(args.robot_state_wait_s + 5.0)) {
+            Ok(Some((h, t))) => (Some(h), t),
+            _ => (None, 0),
+        };
     let from_where = cfg.link.profile.start == AlterStart::TerminalCommand;
     let start_known = w_h_g0.is_some() || from_where;
     let w_h_g0 = match w_h_g0 {
@@ -333,9 +407,10 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             // The start pose from the controller itself, when the profile starts ALTER by a
             // terminal command: WHERE first, then ALTER.
             let mut w_h_g0 = w_h_g0;
+            let mut start_pose_ns = start_pose_ns;
             if from_where {
                 match read_start_pose(&mut driver, &rt_cfg.link.profile, Duration::from_secs(10)) {
-                    Ok(h) => w_h_g0 = h,
+                    Ok((h, t)) => (w_h_g0, start_pose_ns) = (h, t),
                     Err(e) => {
                         let _ = report_tx.send((report, Err(format!("{e:#}"))));
                         return None;
@@ -344,7 +419,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             let _ = report_tx.send((report, Ok(())));
             let parts = RtParts {
-                link: DriverLink { driver },
+                link: DriverLink::new(driver, &rt_cfg.link.profile, &w_h_g0),
                 core,
                 poses: pose_out,
                 telemetry: tele_tx,
@@ -355,13 +430,21 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
                 w_h_g0,
                 arm_request: rt_arm,
                 epoch_ns,
+                arm_readings: arm_tx,
+                start_pose_ns,
             };
             let mut lp = RtLoop::new(&rt_cfg, parts);
             if from_where && lp.link_mut().driver.send_terminal(b"ALTER\r").is_err() {
                 eprintln!("servo-control: the ALTER command could not be sent");
             }
             let code = lp.run(monotonic_ns);
-            Some((code, lp.link().driver.counters(), lp.arm_margins()))
+            Some((
+                code,
+                lp.link().driver.counters(),
+                lp.arm_margins(),
+                lp.drift(),
+                lp.unanswered(),
+            ))
         })
         .context("starting the real-time thread")?;
     let report = report_rx
@@ -404,7 +487,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => bail!("real-time setup refused and processes.control.on_refused = \"stop\""),
         Some(c) => c,
     };
-    let (code, link, margins) = code;
+    let (code, link, margins, drift, unanswered) = code;
     let c = &counters;
     let get = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
     let link = servo_report::HostLinkCounters {
@@ -487,16 +570,20 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             min_abs_theta5_deg: margins.map(|m| m.min_abs_theta5_deg),
         },
         arm_pose: servo_report::ArmPose {
-            source: if from_where {
+            source: if from_where || drift.readings > 0 {
                 servo_report::ArmPoseSource::Controller
             } else if start_known {
                 servo_report::ArmPoseSource::Simulator
             } else {
                 servo_report::ArmPoseSource::None
             },
-            readings: u64::from(start_known),
-            drift_mm_max: None,
-            drift_deg_max: None,
+            readings: u64::from(start_known) + drift.readings,
+            drift_mm_max: (drift.readings > 0).then_some(drift.max_m * 1e3),
+            drift_deg_max: (drift.readings > 0).then_some(drift.max_rad.to_degrees()),
+            drift_mm_per_s_max: (drift.readings > 0).then_some(drift.max_rate_m_s * 1e3),
+            unanswered,
+            tool_mismatches: drift.tool_mismatches,
+            period_s: cfg.link.where_period_s,
         },
         rt: servo_report::RtState {
             mlocked,
@@ -522,9 +609,12 @@ struct IpcParts {
     prefix: String,
     pose_in: triple_buffer::Input<PoseSampleV1>,
     tele_rx: rtrb::Consumer<ControlTelemetryV1>,
+    /// The controller's readings of the arm's pose, from the RT thread.
+    arm_rx: rtrb::Consumer<ArmReadingV1>,
     /// `telemetry.csv` and its rotation, when written.
     csv_path: Option<(PathBuf, servo_rotate::Policy)>,
-    start_tx: mpsc::Sender<Option<Transform>>,
+    /// The start pose from `robot_state`, with its time.
+    start_tx: mpsc::Sender<Option<(Transform, u64)>>,
     robot_wait: Duration,
     arm_request: Arc<ArmRequest>,
     /// The capture file and the ring the driver records the line's bytes into.
@@ -536,6 +626,7 @@ fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
         prefix,
         mut pose_in,
         mut tele_rx,
+        mut arm_rx,
         csv_path,
         start_tx,
         robot_wait,
@@ -560,6 +651,10 @@ fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
             .create()
             .map_err(|e| ipc::IpcError::new(prefix, "robot-state subscriber", e))?;
         let _ = ipc::events(&node, prefix, ipc::names::TELEMETRY)?;
+        let arm_pub = ipc::arm_pose(&node, prefix)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| ipc::IpcError::new(prefix, "arm-pose publisher", e))?;
         // The operator's `servo arm` / `servo disarm`, through the supervisor.
         let arming = ipc::arming(&node, prefix)?
             .subscriber_builder()
@@ -574,7 +669,7 @@ fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
                 .receive()
                 .map_err(|e| ipc::IpcError::new(prefix, "robot-state receive", e))?
             {
-                start = Some(s.measured.to_transform());
+                start = Some((s.measured.to_transform(), s.time_ns));
             } else {
                 std::thread::park_timeout(Duration::from_millis(5));
             }
@@ -629,6 +724,9 @@ fn ipc_thread(parts: IpcParts, stop: &AtomicBool) -> anyhow::Result<()> {
                     );
                 }
                 arm_request.set(armed);
+            }
+            while let Ok(r) = arm_rx.pop() {
+                let _ = arm_pub.send_copy(r);
             }
             while let Ok(t) = tele_rx.pop() {
                 let _ = tele_pub.send_copy(t);

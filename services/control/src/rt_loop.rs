@@ -1,7 +1,8 @@
 //! The real-time thread of the control process: it owns the ALTER link and answers every request
 //! before its deadline.
 //!
-//! Per request: take the newest pose sample from the lock-free handoff (written by the IPC
+//! Per request: fold in the controller's newest reading of the arm's pose, if one came
+//! ([`crate::arm_pose`]), take the newest pose sample from the lock-free handoff (written by the IPC
 //! thread), pass it through the outlier gate, feed it to the control core with the gripper's pose
 //! at the image's capture time, hold when poses stop, step the core, bound the correction with
 //! the safety layer, reply, record the latencies, and push a telemetry record.
@@ -18,14 +19,17 @@ use std::sync::{
 
 use servo_config::SystemConfig;
 use servo_geometry::Transform;
+use servo_geometry::apply_world_motion;
 use servo_latency::{MetricId, SampleSink};
-use servo_messages::{ControlTelemetryV1, PoseSampleV1, PoseV1, telemetry_flags};
+use servo_link::where_answer::WhereReading;
+use servo_messages::{ArmReadingV1, ControlTelemetryV1, PoseSampleV1, PoseV1, telemetry_flags};
 use servo_report::AlterEnd;
 use servo_scenario::Scenario;
 
 use crate::{
     ControlCore, WorldCorrection,
     arm_guard::{ArmGuard, ArmLimit, ArmMargins},
+    arm_pose::{self, DriftStats, WherePoll},
     arming::{ArmRequest, Fade},
     safety::{GateVerdict, PoseGate, SafetyLimits},
 };
@@ -54,10 +58,17 @@ pub enum LinkInput {
 pub trait AlterLink {
     /// Waits for the next event until `deadline_ns` (CLOCK_MONOTONIC).
     fn poll(&mut self, deadline_ns: u64) -> LinkInput;
-    /// Sends the correction for `tick`; false when it could not be written.
-    fn reply(&mut self, tick: u16, c: &WorldCorrection) -> bool;
+    /// Sends the correction for `tick`. Returns the world motion the controller will make of
+    /// what was sent (the correction in the profile's units), or `None` when it could not be
+    /// written.
+    fn reply(&mut self, tick: u16, c: &WorldCorrection) -> Option<WorldCorrection>;
     /// Ends ALTER.
     fn end_alter(&mut self);
+    /// Asks the controller for the arm's pose (WHERE on the terminal channel); false when it
+    /// could not be sent.
+    fn ask_arm_pose(&mut self) -> bool;
+    /// The answer to the last ask, once it is complete (each answer is given once).
+    fn arm_answer(&mut self) -> Option<WhereReading>;
 }
 
 /// Counters the loop keeps for the other threads (relaxed atomics: wait-free).
@@ -88,6 +99,9 @@ pub struct RtCounters {
     pub cut_orientation: AtomicU64,
     pub cut_joint_limit: AtomicU64,
     pub cut_singularity: AtomicU64,
+    /// Readings of the arm's pose arrived during ALTER that were dropped: the ring to the IPC
+    /// thread was full.
+    pub arm_readings_dropped: AtomicU64,
 }
 
 /// The metrics the loop records (ids in the latency logger).
@@ -148,6 +162,13 @@ pub struct RtLoop<L: AlterLink> {
     /// profile's REP periods and a second (the protocol's own recovery gets its chance first),
     /// at least ten ticks.
     silence_limit_ns: u64,
+    /// The controller's readings of the arm's pose: when to ask, the drift they show.
+    where_poll: WherePoll,
+    drift: DriftStats,
+    where_period_s: f64,
+    /// The VAL TOOL in force (`link.profile.tool`): a reading is the joints' kinematics times it.
+    tool: Transform,
+    arm_readings: rtrb::Producer<ArmReadingV1>,
 }
 
 impl<L: AlterLink> std::fmt::Debug for RtLoop<L> {
@@ -175,6 +196,10 @@ pub struct RtParts<L: AlterLink> {
     pub arm_request: Arc<ArmRequest>,
     /// The run's epoch (desired-pose steps are timed from it).
     pub epoch_ns: u64,
+    /// The controller's readings of the arm's pose, to the IPC thread.
+    pub arm_readings: rtrb::Producer<ArmReadingV1>,
+    /// When the arm was at `w_h_g0`, CLOCK_MONOTONIC ns (0: unknown).
+    pub start_pose_ns: u64,
 }
 
 /// The count of ticks since the start for wire tick `tick`, given the previous wire tick and its
@@ -223,7 +248,72 @@ impl<L: AlterLink> RtLoop<L> {
             tick_count: 0,
             silence_limit_ns: ((2.0 * cfg.link.profile.rep_timeout_s + 1.0) * 1e9)
                 .max(10.0 * cfg.link.profile.tick_ms * 1e6) as u64,
+            where_poll: WherePoll::new(
+                cfg.link.where_period_s,
+                cfg.link.profile.baud,
+                cfg.link.profile.tick_ms,
+            ),
+            drift: DriftStats::since(parts.start_pose_ns),
+            where_period_s: cfg.link.where_period_s,
+            tool: servo_geometry::transform_deg(
+                cfg.link.profile.tool.translation_m,
+                cfg.link.profile.tool.rotation_deg,
+            ),
+            arm_readings: parts.arm_readings,
         }
+    }
+
+    /// The readings of the arm's pose taken during ALTER, and the drift they showed.
+    pub fn drift(&self) -> DriftStats {
+        self.drift
+    }
+
+    /// WHERE asked during ALTER and not answered in time.
+    pub fn unanswered(&self) -> u64 {
+        self.where_poll.unanswered
+    }
+
+    /// Folds in the controller's answer to WHERE, if one is complete: the drift between it and
+    /// the pose modelled for its tick, and the model moved onto it. True when one was.
+    fn take_arm_reading(&mut self) -> bool {
+        let Some(r) = self.link.arm_answer() else {
+            return false;
+        };
+        let Some(asked) = self.where_poll.answered() else {
+            // An answer nobody here asked for (the start's, arriving late): nothing to stamp.
+            return false;
+        };
+        let q = r.joints_deg.map(f64::to_radians);
+        let reading = servo_kinematics::fk(&q) * self.tool;
+        if !arm_pose::location_matches(&r.location, &reading) {
+            self.drift.tool_mismatches += 1;
+        }
+        let model = self.pose_at(asked.tick_start_ns);
+        let d = arm_pose::drift(&model, &reading);
+        self.drift.add(asked.tick_start_ns, &d);
+        // The model may be this far off by the next reading: the workspace box keeps the
+        // drift of one reading's interval (and half again) in hand.
+        self.limits
+            .set_workspace_margin(self.drift.last_rate_m_s * self.where_period_s * 1.5);
+        // Everything modelled moves by the same amount: the history (for the poses of earlier
+        // images) and the set point corrections go on from.
+        for e in self.history.iter_mut() {
+            e.1 = apply_world_motion(&e.1, &d.motion);
+        }
+        self.w_h_g = apply_world_motion(&self.w_h_g, &d.motion);
+        let sample = ArmReadingV1 {
+            tick: asked.tick,
+            time_ns: asked.tick_start_ns,
+            w_h_g: PoseV1::from(&reading),
+            joints_deg: r.joints_deg,
+            drift: [d.m, d.rad],
+        };
+        if self.arm_readings.push(sample).is_err() {
+            self.counters
+                .arm_readings_dropped
+                .fetch_add(1, Ordering::Relaxed);
+        }
+        true
     }
 
     /// The link, to read its counters once the loop has ended.
@@ -302,6 +392,7 @@ impl<L: AlterLink> RtLoop<L> {
     fn on_request(&mut self, tick: u16, received_ns: u64, late: bool, now_ns: &impl Fn() -> u64) {
         self.tick_count = unwrap_tick(self.last_wire_tick, self.tick_count, tick);
         self.last_wire_tick = Some(tick);
+        let reading = self.take_arm_reading();
         let c = &self.counters;
         c.requests.fetch_add(1, Ordering::Relaxed);
         if late {
@@ -317,6 +408,9 @@ impl<L: AlterLink> RtLoop<L> {
         self.last_request_ns = received_ns;
         let now_s = received_ns.saturating_sub(self.epoch_ns) as f64 * 1e-9;
         let mut flags = if late { telemetry_flags::LATE } else { 0u32 };
+        if reading {
+            flags |= telemetry_flags::ARM_READING;
+        }
 
         // The desired pose of the run's program.
         let step = self
@@ -420,12 +514,26 @@ impl<L: AlterLink> RtLoop<L> {
             };
             counter.fetch_add(1, Ordering::Relaxed);
         }
-        let ok = self.link.reply(tick, &out);
+        let sent = self.link.reply(tick, &out);
+        let ok = sent.is_some();
+        // The model adds what the controller will make of the counts sent.
+        let out = sent.unwrap_or_default();
         let reply_ns = now_ns();
         if ok {
             c.replies.fetch_add(1, Ordering::Relaxed);
         } else {
             c.reply_failures.fetch_add(1, Ordering::Relaxed);
+        }
+        // The arm's pose from the controller, asked in the gap the reply leaves.
+        let tick_start = received_ns.saturating_sub(self.request_wire_ns);
+        if ok
+            && self
+                .where_poll
+                .after_reply(reply_ns, self.tick_count, tick_start, received_ns)
+                .is_some()
+            && !self.link.ask_arm_pose()
+        {
+            self.where_poll.not_sent();
         }
         self.latency.record(
             self.metrics.reply,
@@ -439,7 +547,6 @@ impl<L: AlterLink> RtLoop<L> {
         self.w_h_g = out.apply(&self.w_h_g);
         // This tick's correction is applied when the next tick begins; the arm follows it with
         // its lag.
-        let tick_start = received_ns.saturating_sub(self.request_wire_ns);
         self.history[self.history_next] = (tick_start + self.tick_ns + ARM_LAG_NS, self.w_h_g);
         self.history_next = (self.history_next + 1) % HISTORY;
 
@@ -454,6 +561,7 @@ impl<L: AlterLink> RtLoop<L> {
             w_h_g: PoseV1::from(&self.w_h_g),
             flags,
             poses_used: c.poses_used.load(Ordering::Relaxed) as u32,
+            arm_drift: self.drift.last,
         };
         if self.telemetry.push(record).is_err() {
             c.telemetry_dropped.fetch_add(1, Ordering::Relaxed);

@@ -62,6 +62,9 @@ pub struct SafetyLimits {
     total_r: nalgebra::UnitQuaternion<f64>,
     /// The last correction let through.
     last: WorldCorrection,
+    /// The box is kept this far inside on every side: how far the modelled pose may be from
+    /// the arm's by the next reading of its pose (its drift), metres.
+    box_margin_m: f64,
 }
 
 impl SafetyLimits {
@@ -78,7 +81,18 @@ impl SafetyLimits {
             total_t: Vector3::zeros(),
             total_r: nalgebra::UnitQuaternion::identity(),
             last: WorldCorrection::zero(),
+            box_margin_m: 0.0,
         }
+    }
+
+    /// Keeps the workspace box `m` metres inside (the arm's drift from the modelled pose, as
+    /// the controller's readings of it show).
+    pub fn set_workspace_margin(&mut self, m: f64) {
+        self.box_margin_m = if m.is_finite() {
+            m.clamp(0.0, 0.05)
+        } else {
+            0.0
+        };
     }
 
     /// Largest translation per tick, metres.
@@ -150,13 +164,19 @@ impl SafetyLimits {
                 t[i] = bounded - self.total_t[i];
                 flags.total_clipped = true;
             }
-            // The workspace box: never further out, always allowed back in.
+            // The workspace box.
             let next = p[i] + t[i];
-            if next > self.box_max[i] && t[i] > 0.0 {
-                t[i] = (self.box_max[i] - p[i]).max(0.0);
+            let (lo, hi) = (
+                self.box_min[i] + self.box_margin_m,
+                self.box_max[i] - self.box_margin_m,
+            );
+            // Never further out; and when the pose is outside (a reading of the arm showed it
+            // had drifted there), back in at the per-tick limit at most.
+            if next > hi {
+                t[i] = t[i].min((hi - p[i]).max(-self.max_step_m));
                 flags.workspace_clipped = true;
-            } else if next < self.box_min[i] && t[i] < 0.0 {
-                t[i] = (self.box_min[i] - p[i]).min(0.0);
+            } else if next < lo {
+                t[i] = t[i].max((lo - p[i]).min(self.max_step_m));
                 flags.workspace_clipped = true;
             }
         }
@@ -413,6 +433,30 @@ mod tests {
         let (o, f) = l.limit(&in_c, &at);
         assert!(!f.workspace_clipped);
         assert!((o.translation.x + 0.002).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_pose_found_outside_the_box_is_brought_back_at_the_step_limit() {
+        let mut s = section();
+        s.workspace_max_m = [0.301, 0.9, 1.2];
+        let mut l = SafetyLimits::new(&s);
+        // A reading showed the arm 1 mm past the box's edge, and the margin is 0.5 mm: the law
+        // asks for nothing, the layer pulls it back 1.5 mm; from 5 mm out, by the step limit.
+        l.set_workspace_margin(0.0005);
+        let (o, f) = l.limit(
+            &WorldCorrection::zero(),
+            &transform([0.302, 0.0, 0.5], [0.0; 3]),
+        );
+        assert!(f.workspace_clipped);
+        assert!((o.translation.x + 0.0015).abs() < 1e-9, "{o:?}");
+        let (o, _) = l.limit(
+            &WorldCorrection::zero(),
+            &transform([0.306, 0.0, 0.5], [0.0; 3]),
+        );
+        assert!(
+            (o.translation.x + s.max_step_mm * 1e-3).abs() < 1e-9,
+            "{o:?}"
+        );
     }
 
     #[test]

@@ -49,6 +49,10 @@ pub struct Arm {
     x1: [f64; 6],
     x2: [f64; 6],
     joints: [f64; 6],
+    /// Drift of the actual pose from the one the dynamics give, world axes: its rate (m/s) and
+    /// how far it has gone (m).
+    drift_rate: Vector3<f64>,
+    drift: Vector3<f64>,
 }
 
 fn to6(p: &Isometry3<f64>, r_ref: &UnitQuaternion<f64>) -> [f64; 6] {
@@ -99,7 +103,19 @@ impl Arm {
             x1: v,
             x2: v,
             joints: q,
+            drift_rate: Vector3::zeros(),
+            drift: Vector3::zeros(),
         })
+    }
+
+    /// The actual pose drifts from the commanded one at `m_per_s` (world axes) from now on.
+    pub fn set_drift(&mut self, m_per_s: [f64; 3]) {
+        self.drift_rate = Vector3::from(m_per_s);
+    }
+
+    /// How far the actual pose has drifted so far, metres.
+    pub fn drift(&self) -> Vector3<f64> {
+        self.drift
     }
 
     /// The nominal path's pose now.
@@ -165,13 +181,31 @@ impl Arm {
         frame: AlterFrame,
         lim: &AlterLimits,
     ) -> Result<bool, Refusal> {
+        if !cumulative {
+            // Each correction replaces the last: the per-cycle limit holds for the change
+            // from one to the next (reconstructed, as is the rest of the profile).
+            let (change_p, c1) = clip(dp - self.acc_p, lim.max_step_m);
+            let want_r = UnitQuaternion::from_scaled_axis(dr);
+            let (change_r, c2) = clip(
+                (want_r * self.acc_r.inverse()).scaled_axis(),
+                lim.max_step_rad,
+            );
+            let acc_p = self.acc_p + change_p;
+            let acc_r = UnitQuaternion::from_scaled_axis(change_r) * self.acc_r;
+            if acc_p.iter().any(|c| c.abs() > lim.max_total_m + 1e-12)
+                || acc_r.angle() > lim.max_total_rad + 1e-12
+            {
+                return Err(Refusal::TotalLimit);
+            }
+            self.accept(frame, acc_p, acc_r)?;
+            return Ok(c1 || c2);
+        }
         let (dp, c1) = clip(dp, lim.max_step_m);
         let (dr, c2) = clip(dr, lim.max_step_rad);
         let dq = UnitQuaternion::from_scaled_axis(dr);
-        let (acc_p, acc_r) = match (cumulative, frame) {
-            (false, _) => (dp, dq),
-            (true, AlterFrame::World) => (self.acc_p + dp, dq * self.acc_r),
-            (true, AlterFrame::Tool) => {
+        let (acc_p, acc_r) = match frame {
+            AlterFrame::World => (self.acc_p + dp, dq * self.acc_r),
+            AlterFrame::Tool => {
                 let acc = Isometry3::from_parts(Translation3::from(self.acc_p), self.acc_r)
                     * Isometry3::from_parts(Translation3::from(dp), dq);
                 (acc.translation.vector, acc.rotation)
@@ -230,6 +264,7 @@ impl Arm {
                 *x2 = u + e2 * a2 + e1 * k * (a1 - a2);
             }
         }
+        self.drift += self.drift_rate * dt_s;
         if let Ok(q) = kinematics::ik(&self.measured(), &self.joints) {
             self.joints = q;
         }
@@ -240,9 +275,11 @@ impl Arm {
         self.setpoint
     }
 
-    /// The arm's measured pose (after its dynamics).
+    /// The arm's actual pose: where its dynamics took it, plus any drift.
     pub fn measured(&self) -> Isometry3<f64> {
-        from6(&self.x2, &self.r_ref)
+        let mut m = from6(&self.x2, &self.r_ref);
+        m.translation.vector += self.drift;
+        m
     }
 
     /// Joint angles of the measured pose, radians.

@@ -18,7 +18,7 @@
 
 use nalgebra::Vector3;
 use servo_config::link::{AlterFrame, AlterProfile, AlterStart, MissPolicy, TimingMaster};
-use servo_config::simulator::SimulatorSection;
+use servo_config::{safety::SafetySection, simulator::SimulatorSection};
 use servo_link::alter::{self, AltData, AltReq, AppMsg};
 use servo_link::{Ddcmp, DdcmpConfig, LinkEvent, LinkState, Units};
 
@@ -67,6 +67,12 @@ pub struct SimCounters {
     /// Smallest `|theta5|` of the arm's true joints over the run, millidegrees (an integer, so
     /// the counters stay `Eq`; `None` before the first tick).
     pub min_abs_theta5_mdeg: Option<u64>,
+    /// ALTER ticks at which the true joints were outside the host's `safety.joint_limits_deg`.
+    pub ticks_past_joint_limits: u64,
+    /// ALTER ticks at which the true `|theta5|` was below `safety.wrist_singularity_deg`.
+    pub ticks_in_singularity: u64,
+    /// ALTER ticks at which the true position was outside the host's workspace box.
+    pub ticks_outside_workspace: u64,
 }
 
 /// Faults injected so far, by kind.
@@ -144,6 +150,9 @@ impl RxFrames {
 pub struct SimSettings {
     pub profile: AlterProfile,
     pub sim: SimulatorSection,
+    /// The host's own limits (`safety`): the simulator only watches them, counting the ticks
+    /// its true arm spends past them, so that a run can show the host kept to them.
+    pub watched: SafetySection,
     /// Seed of the fault generator.
     pub seed: u64,
 }
@@ -206,6 +215,9 @@ pub struct Valii {
     /// Terminal output waiting for room on the line between ALTER messages.
     term_out: Box<[u8]>,
     term_out_len: usize,
+    /// When the terminal line received last is complete on the wire, with the wire model: the
+    /// controller runs a command once its last byte is in, not when the host wrote it.
+    term_due: Option<u64>,
     /// The record of the outstanding request's tick, until it is judged.
     record: Option<SimTick>,
     /// The last tick judged, kept one tick for a reply that arrives after its judgement.
@@ -223,7 +235,17 @@ pub struct Valii {
     /// Fault and link-event totals when the open record began.
     base_faults: u64,
     base_link_events: u64,
+    watched: SafetySection,
+    /// Corrections received and not yet applied (`simulator.alter_delay_ms`): when each is due,
+    /// and its counts. A ring; full, the oldest is applied at once.
+    delayed: [(u64, [i16; 6]); DELAYED],
+    delayed_head: usize,
+    delayed_len: usize,
+    delay_ns: u64,
 }
+
+/// Corrections the input-to-motion delay can hold (a second of 28 ms ticks).
+const DELAYED: usize = 64;
 
 impl std::fmt::Debug for Valii {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -246,7 +268,8 @@ impl Valii {
     pub fn new(s: &SimSettings) -> Result<Self, IkError> {
         let p = &s.profile;
         let f = &s.sim.faults;
-        let arm = Arm::new(s.sim.start_joints_deg, s.sim.move_m, s.sim.move_duration_s)?;
+        let mut arm = Arm::new(s.sim.start_joints_deg, s.sim.move_m, s.sim.move_duration_s)?;
+        arm.set_drift(s.sim.drift_mm_per_s.map(|v| v * 1e-3));
         Ok(Self {
             units: Units::from_profile(p),
             limits: AlterLimits {
@@ -300,6 +323,7 @@ impl Valii {
             out: vec![0u8; OUT].into_boxed_slice(),
             term_out: vec![0u8; TERM_OUT].into_boxed_slice(),
             term_out_len: 0,
+            term_due: None,
             record: None,
             judged: None,
             records: [None; RECORDS],
@@ -310,6 +334,11 @@ impl Valii {
             read_now: 0,
             base_faults: 0,
             base_link_events: 0,
+            watched: s.watched.clone(),
+            delayed: [(0, [0; 6]); DELAYED],
+            delayed_head: 0,
+            delayed_len: 0,
+            delay_ns: ns(s.sim.alter_delay_ms),
             profile: p.clone(),
             sim: s.sim.clone(),
         })
@@ -483,10 +512,22 @@ impl Valii {
             .next_ready()
             .unwrap_or(u64::MAX)
             .min(self.ddcmp.next_timer())
+            .min(self.term_due.unwrap_or(u64::MAX))
+    }
+
+    /// Runs the terminal commands whose bytes are in by `now`.
+    fn run_due_commands(&mut self, now: u64) {
+        if let Some(due) = self.term_due
+            && due <= now
+        {
+            self.term_due = None;
+            self.run_commands(due);
+        }
     }
 
     /// Link timers, and terminal output when the line has room.
     pub fn service(&mut self, now: u64) {
+        self.run_due_commands(now);
         let _ = self.ddcmp.poll_timers(now, &mut self.tx);
         if self.ddcmp.is_running()
             && let Some(code) = self.pending_err.take()
@@ -714,6 +755,8 @@ impl Valii {
         self.requested = None;
         self.reply = None;
         self.counters.alter_ends += 1;
+        // Corrections still in the delay line never reach the arm.
+        self.delayed_len = 0;
         self.arm.freeze();
     }
 
@@ -750,6 +793,60 @@ impl Valii {
     pub fn restart_link(&mut self, now: u64) {
         self.link_lost();
         let _ = self.ddcmp.start(now, &mut self.tx);
+    }
+
+    /// A correction that arrived in time for the tick at `t`: applied now, or after the
+    /// input-to-motion delay.
+    fn deliver(&mut self, t: u64, counts: &[i16; 6]) {
+        if self.delay_ns == 0 {
+            self.apply_counts(t, counts);
+            return;
+        }
+        if self.delayed_len == DELAYED {
+            let (_, oldest) = self.delayed[self.delayed_head];
+            self.delayed_head = (self.delayed_head + 1) % DELAYED;
+            self.delayed_len -= 1;
+            self.apply_counts(t, &oldest);
+        }
+        self.delayed[(self.delayed_head + self.delayed_len) % DELAYED] =
+            (t + self.delay_ns, *counts);
+        self.delayed_len += 1;
+    }
+
+    /// Applies the delayed corrections due by `t`.
+    fn apply_due(&mut self, t: u64) {
+        while self.delayed_len > 0 && self.phase == AlterPhase::On {
+            let (due, counts) = self.delayed[self.delayed_head];
+            if due > t {
+                break;
+            }
+            self.delayed_head = (self.delayed_head + 1) % DELAYED;
+            self.delayed_len -= 1;
+            self.apply_counts(t, &counts);
+        }
+    }
+
+    /// Counts the ticks the true arm spends past the host's limits.
+    fn watch(&mut self) {
+        let q = self.arm.joints();
+        let w = &self.watched;
+        let past_joint = q
+            .iter()
+            .zip(w.joint_limits_deg.iter())
+            .any(|(q, [lo, hi])| {
+                let d = q.to_degrees();
+                d < *lo || d > *hi
+            });
+        if past_joint {
+            self.counters.ticks_past_joint_limits += 1;
+        }
+        if q[4].to_degrees().abs() < w.wrist_singularity_deg {
+            self.counters.ticks_in_singularity += 1;
+        }
+        let p = self.arm.measured().translation.vector;
+        if (0..3).any(|i| p[i] < w.workspace_min_m[i] || p[i] > w.workspace_max_m[i]) {
+            self.counters.ticks_outside_workspace += 1;
+        }
     }
 
     fn apply_counts(&mut self, t: u64, counts: &[i16; 6]) {
@@ -800,6 +897,8 @@ impl Valii {
 
     /// One trajectory cycle starting at `t` (the scheduled tick time).
     pub fn tick(&mut self, t: u64) {
+        // A command complete before this cycle began reports the arm as it was before it.
+        self.run_due_commands(t);
         self.counters.ticks += 1;
         let dt_s = match self.last_tick {
             Some(prev) => (t.saturating_sub(prev)) as f64 * 1e-9,
@@ -812,6 +911,10 @@ impl Valii {
                 .min_abs_theta5_mdeg
                 .map_or(theta5_mdeg, |m| m.min(theta5_mdeg)),
         );
+        if self.phase == AlterPhase::On {
+            self.watch();
+            self.apply_due(t);
+        }
         let deadline = t.saturating_sub(self.margin_ns);
         if self.phase == AlterPhase::On && self.stall_left == 0 {
             match self.profile.timing_master {
@@ -821,7 +924,7 @@ impl Valii {
                             Some((tick, counts, at)) if tick == k && at <= deadline => {
                                 self.misses = 0;
                                 self.close_record(Outcome::Applied);
-                                self.apply_counts(t, &counts);
+                                self.deliver(t, &counts);
                             }
                             _ => {
                                 self.close_record(Outcome::Missed);
@@ -833,7 +936,7 @@ impl Valii {
                 TimingMaster::Host => match self.latest_host.take() {
                     Some((counts, at)) if at <= deadline => {
                         self.misses = 0;
-                        self.apply_counts(t, &counts);
+                        self.deliver(t, &counts);
                     }
                     other => {
                         self.latest_host = other;
@@ -966,6 +1069,15 @@ impl Valii {
     }
 
     fn terminal(&mut self, t: u64) {
+        if t > self.read_now {
+            // Still on the wire (the arrival time is modelled ahead of the read).
+            self.term_due = Some(t);
+            return;
+        }
+        self.run_commands(t);
+    }
+
+    fn run_commands(&mut self, t: u64) {
         while let Some(end) = self.line[..self.line_len]
             .iter()
             .position(|&c| c == b'\r' || c == b'\n')

@@ -117,6 +117,27 @@ struct Args {
     /// Seed of the fault generator (default: `simulator.faults.seed`).
     #[arg(long)]
     seed: Option<u64>,
+    /// Joint angles the arm starts at, degrees, J1..J6 (default: `simulator.start_joints_deg`).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "J1,..,J6"
+    )]
+    start_pose: Vec<f64>,
+    /// The arm's actual pose drifts from its commanded one at this rate, world axes, mm/s
+    /// (default: `simulator.drift_mm_per_s`).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "X,Y,Z"
+    )]
+    drift_mm_per_s: Vec<f64>,
+    /// Dead time from a correction's arrival to the arm following it, beyond the paper's
+    /// one-tick model, milliseconds (default: `simulator.alter_delay_ms`; 100 is pessimistic).
+    #[arg(long)]
+    alter_delay_ms: Option<f64>,
     /// Do not publish the robot state over iceoryx2.
     #[arg(long)]
     no_ipc: bool,
@@ -189,6 +210,21 @@ fn settings(args: &Args) -> Result<(SystemConfig, SimSettings)> {
             .map_err(|_| anyhow::anyhow!("--move-mm needs 3 numbers (dx,dy,dz)"))?;
         sim.move_m = m.map(|v| v * 1e-3);
     }
+    if !args.start_pose.is_empty() {
+        sim.start_joints_deg = args.start_pose.clone().try_into().map_err(|_| {
+            anyhow::anyhow!("--start-pose needs 6 joint angles in degrees (J1,..,J6)")
+        })?;
+    }
+    if !args.drift_mm_per_s.is_empty() {
+        sim.drift_mm_per_s = args
+            .drift_mm_per_s
+            .clone()
+            .try_into()
+            .map_err(|_| anyhow::anyhow!("--drift-mm-per-s needs 3 numbers (x,y,z mm/s)"))?;
+    }
+    if let Some(d) = args.alter_delay_ms {
+        sim.alter_delay_ms = d;
+    }
     if let Some(d) = args.move_duration_s {
         sim.move_duration_s = d;
     }
@@ -245,12 +281,20 @@ fn settings(args: &Args) -> Result<(SystemConfig, SimSettings)> {
     let text = check.to_toml();
     SystemConfig::from_toml_str(&text, "command line")
         .context("invalid setting on the command line")?;
+    if p.tool != servo_config::pose::PoseSpec::default() {
+        bail!(
+            "link.profile.tool: valii-sim models VAL's TOOL NULL only (WHERE prints the wrist centre); got {:?}",
+            p.tool
+        );
+    }
     let seed = args.seed.unwrap_or(sim.faults.seed);
+    let watched = cfg.safety.clone();
     Ok((
         cfg,
         SimSettings {
             profile: p,
             sim,
+            watched,
             seed,
         },
     ))
@@ -601,6 +645,9 @@ fn run() -> Result<()> {
             arm: servo_report::summary::SimArmCounters {
                 joint_limit_violations: c.joint_limit_violations,
                 min_abs_theta5_deg: c.min_abs_theta5_mdeg.map(|m| m as f64 * 1e-3),
+                ticks_past_joint_limits: c.ticks_past_joint_limits,
+                ticks_in_singularity: c.ticks_in_singularity,
+                ticks_outside_workspace: c.ticks_outside_workspace,
             },
         };
         servo_report::write_json(p, &summary)

@@ -30,6 +30,7 @@ fn settings(edit: impl FnOnce(&mut SimSettings)) -> SimSettings {
     let mut s = SimSettings {
         profile: AlterProfile::default(),
         sim: SimulatorSection::default(),
+        watched: Default::default(),
         seed: 1,
     };
     edit(&mut s);
@@ -308,7 +309,8 @@ fn terminal_where_and_status() {
     let t = h.t;
     h.host.send_terminal(t, b"WHERE\r").unwrap();
     h.host.send_terminal(t, b"status\r").unwrap();
-    h.run(200 * MS, MS, |_| Some(Correction::ZERO));
+    // Both answers come back in the gaps between requests, a few ticks each.
+    h.run(400 * MS, MS, |_| Some(Correction::ZERO));
     let mut out = [0u8; 4096];
     let n = h.host.read_terminal(&mut out);
     let text = String::from_utf8_lossy(&out[..n]);
@@ -481,4 +483,61 @@ fn miss_policy_hold_keeps_and_zero_drops_a_non_cumulative_correction() {
         let acc = (h.sim.arm().commanded().translation.vector.x - x0) * 1000.0;
         assert!((acc - want_mm).abs() < 1e-9, "{policy:?}: {acc} mm");
     }
+}
+
+#[test]
+fn the_actual_pose_drifts_at_the_configured_rate() {
+    let mut h = Harness::new(settings(|s| s.sim.drift_mm_per_s = [2.0, 0.0, -1.0]));
+    let p0 = h.sim.arm().measured().translation.vector;
+    let commanded0 = h.sim.arm().commanded().translation.vector;
+    h.run(2_000 * MS, MS, |_| Some(Correction::ZERO));
+    let moved = (h.sim.arm().measured().translation.vector - p0) * 1e3;
+    // Two seconds at 2 mm/s in x and -1 mm/s in z, to a tick; the commanded pose stays put.
+    assert!((moved.x - 4.0).abs() < 0.1, "{moved:?}");
+    assert!((moved.z + 2.0).abs() < 0.06, "{moved:?}");
+    assert!(moved.y.abs() < 1e-9, "{moved:?}");
+    assert_eq!(h.sim.arm().commanded().translation.vector, commanded0);
+}
+
+#[test]
+fn the_input_to_motion_delay_holds_each_correction_back() {
+    // The same single 1 mm step, without and with a 100 ms dead time: with it, the arm has
+    // not moved 60 ms after the step was applied without it, and has moved 200 ms later.
+    let moved_after = |delay_ms: f64, run_ms: u64| {
+        let mut h = Harness::new(settings(|s| s.sim.alter_delay_ms = delay_ms));
+        h.run(200 * MS, MS, |_| Some(Correction::ZERO));
+        let x0 = h.sim.arm().measured().translation.vector.x;
+        let mut sent = false;
+        h.run(run_ms * MS, MS, |_| {
+            Some(if std::mem::replace(&mut sent, true) {
+                Correction::ZERO
+            } else {
+                Correction::from_mm_deg([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+            })
+        });
+        (h.sim.arm().measured().translation.vector.x - x0) * 1e3
+    };
+    assert!((moved_after(0.0, 120) - 1.0).abs() < 0.02);
+    assert!(moved_after(100.0, 120).abs() < 1e-9);
+    assert!((moved_after(100.0, 320) - 1.0).abs() < 0.02);
+}
+
+#[test]
+fn ticks_past_the_hosts_limits_are_counted_from_the_true_arm() {
+    // A start 3 degrees from the wrist singularity, with the host's margin at 5: every ALTER
+    // tick counts; a start well away from it counts none.
+    let mut near = Harness::new(settings(|s| s.sim.start_joints_deg[4] = 3.0));
+    near.run(1_000 * MS, MS, |_| Some(Correction::ZERO));
+    let c = near.sim.counters();
+    assert!(c.ticks_in_singularity + 2 >= c.requests, "{c:?}");
+    assert_eq!(c.ticks_past_joint_limits, 0, "{c:?}");
+    let mut far = Harness::new(settings(|s| {
+        s.watched.joint_limits_deg[0] = [-10.0, 10.0];
+        s.watched.workspace_max_m[2] = 0.2;
+    }));
+    far.run(1_000 * MS, MS, |_| Some(Correction::ZERO));
+    let c = far.sim.counters();
+    assert_eq!(c.ticks_in_singularity, 0, "{c:?}");
+    assert_eq!(c.ticks_past_joint_limits, 0, "{c:?}");
+    assert!(c.ticks_outside_workspace + 2 >= c.requests, "{c:?}");
 }

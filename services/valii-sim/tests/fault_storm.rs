@@ -162,6 +162,7 @@ impl Storm {
         let s = SimSettings {
             profile: profile.clone(),
             sim: SimulatorSection::default(),
+            watched: Default::default(),
             seed: 7,
         };
         let mut v = Valii::new(&s).expect("simulator");

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{
     Issue, Validate,
+    pose::PoseSpec,
     validate::{positive_f64, range_f64, range_i64},
 };
 
@@ -93,6 +94,10 @@ pub struct AlterProfile {
     pub ack_delay_ms: f64,
     /// The layout of the controller's answer to `WHERE` (reconstructed; pin it with a capture).
     pub where_answer: WhereAnswer,
+    /// The VAL TOOL transform in force on the controller (flange to tool point): WHERE prints
+    /// the location of the tool point, and that frame is the gripper frame `G` of
+    /// `control.hand_eye`. NULL (the identity) by default.
+    pub tool: PoseSpec,
 }
 
 /// How the answer to `WHERE` is laid out.
@@ -130,6 +135,7 @@ impl Default for AlterProfile {
             start_retry_ms: 250.0,
             ack_delay_ms: 50.0,
             where_answer: WhereAnswer::HeaderLocationJoints,
+            tool: PoseSpec::default(),
         }
     }
 }
@@ -179,6 +185,7 @@ impl Validate for AlterProfile {
         ] {
             positive_f64(issues, &format!("{key}.{name}"), v, "");
         }
+        self.tool.validate(&format!("{key}.tool"), issues);
     }
 }
 
@@ -193,6 +200,9 @@ pub struct LinkSection {
     /// the run's folder), as `servo link --dump` does; none by default.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dump: Option<String>,
+    /// While ALTER runs, read the arm's pose with WHERE this often, seconds, in the gaps
+    /// between replies (0: only the start pose, when the profile starts by a terminal command).
+    pub where_period_s: f64,
 }
 
 impl Default for LinkSection {
@@ -201,6 +211,7 @@ impl Default for LinkSection {
             port: "sim".into(),
             profile: AlterProfile::default(),
             dump: None,
+            where_period_s: 1.0,
         }
     }
 }
@@ -214,5 +225,14 @@ impl Validate for LinkSection {
             ));
         }
         self.profile.validate(&format!("{key}.profile"), issues);
+        if !(self.where_period_s == 0.0 || (0.1..=3600.0).contains(&self.where_period_s)) {
+            issues.push(Issue::new(
+                format!("{key}.where_period_s"),
+                format!(
+                    "expected 0 (off) or 0.1 to 3600 seconds, got {}",
+                    self.where_period_s
+                ),
+            ));
+        }
     }
 }

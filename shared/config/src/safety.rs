@@ -40,7 +40,8 @@ pub struct SafetySection {
     /// Joint ranges the next set point must stay within, degrees, one [min, max] per joint (the
     /// PUMA 560's own by default; a lab may narrow them).
     pub joint_limits_deg: [[f64; 2]; 6],
-    /// Keep this far inside the joint ranges, degrees.
+    /// Keep this far inside the joint ranges, and this much further from the wrist singularity,
+    /// degrees (the arm lags its set point, and the set point is rounded to the wire's units).
     pub joint_margin_deg: f64,
     /// The wrist singularity: the next set point keeps `|theta5|` at least this far from 0,
     /// degrees.

@@ -125,6 +125,13 @@ pub struct SimulatorSection {
     pub arm_step_ms: f64,
     /// Model the time bytes take on the wire (10 bit times per byte at 8N1).
     pub model_wire_time: bool,
+    /// Drift of the arm's actual pose from its commanded one, world axes, millimetres per
+    /// second (an encoder slip, a calibration error): zero by default.
+    pub drift_mm_per_s: [f64; 3],
+    /// Dead time from a correction's arrival to the arm starting to follow it, beyond the
+    /// paper's model (a correction is applied at the next tick), milliseconds. 0 by default;
+    /// 100 is the pessimistic case of Tate's identification (Corke 1996, section 6.1).
+    pub alter_delay_ms: f64,
     pub faults: FaultSection,
 }
 
@@ -136,6 +143,8 @@ impl Default for SimulatorSection {
             move_duration_s: 10.0,
             arm_step_ms: 1.0,
             model_wire_time: true,
+            drift_mm_per_s: [0.0; 3],
+            alter_delay_ms: 0.0,
             faults: FaultSection::default(),
         }
     }
@@ -163,6 +172,19 @@ impl Validate for SimulatorSection {
             self.arm_step_ms,
             0.01,
             1.0,
+            "milliseconds",
+        );
+        finite_all(
+            issues,
+            &format!("{key}.drift_mm_per_s"),
+            &self.drift_mm_per_s,
+        );
+        range_f64(
+            issues,
+            &format!("{key}.alter_delay_ms"),
+            self.alter_delay_ms,
+            0.0,
+            1000.0,
             "milliseconds",
         );
         self.faults.validate(&format!("{key}.faults"), issues);

@@ -8,6 +8,7 @@
 //! | `telemetry` | [`ControlTelemetryV1`] | control | supervisor (progress, status, report) |
 //! | `truth` | [`TruthV1`] | camera (synthetic) | supervisor (scoring) |
 //! | `arming` | [`ArmingV1`] | supervisor (`servo arm`, `servo disarm`) | control |
+//! | `arm_pose` | [`ArmReadingV1`] | control (WHERE answers) | `servo calib hand-eye --collect` |
 //!
 //! and one request-response service, `commands` ([`CommandV1`] to [`CommandReplyV1`]): the
 //! supervisor serves it; `servo status`, `servo restart vision`, `servo stop`, `servo arm`,
@@ -33,8 +34,8 @@ use iceoryx2::{
 use iceoryx2::service::port_factory::request_response;
 
 use crate::{
-    ArmingV1, CommandReplyV1, CommandV1, ControlTelemetryV1, FrameHeaderV1, PoseSampleV1,
-    RobotStateV1, TruthV1,
+    ArmReadingV1, ArmingV1, CommandReplyV1, CommandV1, ControlTelemetryV1, FrameHeaderV1,
+    PoseSampleV1, RobotStateV1, TruthV1,
 };
 
 /// The leaf names of the services.
@@ -46,6 +47,7 @@ pub mod names {
     pub const TRUTH: &str = "truth";
     pub const COMMANDS: &str = "commands";
     pub const ARMING: &str = "arming";
+    pub const ARM_POSE: &str = "arm_pose";
 }
 
 /// A service could not be opened or a port created.
@@ -166,6 +168,14 @@ pub fn robot_state(
     prefix: &str,
 ) -> Result<publish_subscribe::PortFactory<ipc::Service, RobotStateV1, ()>, IpcError> {
     fixed(node, prefix, names::ROBOT_STATE, 8)
+}
+
+/// The arm's pose as the controller reports it (control's WHERE readings).
+pub fn arm_pose(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, ArmReadingV1, ()>, IpcError> {
+    fixed(node, prefix, names::ARM_POSE, 16)
 }
 
 /// The control-telemetry service.

@@ -204,6 +204,28 @@ pub mod telemetry_flags {
     /// A correction was cut to keep the next set point inside the joint limits or away from the
     /// wrist singularity.
     pub const ARM_LIMIT: u32 = 64;
+    /// A reading of the arm's pose from the controller (WHERE) arrived this tick;
+    /// [`super::ControlTelemetryV1::arm_drift`] is its drift.
+    pub const ARM_READING: u32 = 128;
+}
+
+/// The arm's pose as the controller reported it (an answer to WHERE), published by control on
+/// `<prefix>/arm_pose`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("servo::ArmReadingV1")]
+pub struct ArmReadingV1 {
+    /// The ALTER tick whose pose it is (control's unwrapped count; 0 before ALTER).
+    pub tick: u64,
+    /// When that tick began, CLOCK_MONOTONIC ns (control's estimate from the wire timing).
+    pub time_ns: u64,
+    /// The gripper pose `W_H_G`: the forward kinematics of the joints, times the VAL TOOL.
+    pub w_h_g: PoseV1,
+    /// The six joint angles, degrees, as printed.
+    pub joints_deg: [f64; 6],
+    /// The pose control had added up from its own corrections for that tick, less this one:
+    /// translation (m) and rotation angle (rad).
+    pub drift: [f64; 2],
 }
 
 /// The operator's arming request, from the supervisor to control (`<prefix>/arming`). The
@@ -242,6 +264,9 @@ pub struct ControlTelemetryV1 {
     pub flags: u32,
     /// Pose samples used so far.
     pub poses_used: u32,
+    /// The drift of the newest reading of the arm's pose from the controller against control's
+    /// own sum of corrections: translation (m) and rotation angle (rad); 0 before any.
+    pub arm_drift: [f64; 2],
 }
 
 /// What the command channel (`<prefix>/commands`, request-response) can be asked to do.

@@ -232,6 +232,7 @@ mod tests {
             },
             flags: 0,
             poses_used: 0,
+            arm_drift: [0.0; 2],
         })
             .into()
     }

@@ -237,6 +237,16 @@ pub struct ArmPose {
     /// (`None` with fewer than two readings).
     pub drift_mm_max: Option<f64>,
     pub drift_deg_max: Option<f64>,
+    /// Largest drift per second of the time since the reading before, mm/s.
+    pub drift_mm_per_s_max: Option<f64>,
+    /// WHERE asked during ALTER that got no complete answer within the timeout.
+    pub unanswered: u64,
+    /// Answers whose printed location disagreed with the forward kinematics of their joints
+    /// times `link.profile.tool` by more than 2 mm: the VAL TOOL in force is not the one
+    /// configured.
+    pub tool_mismatches: u64,
+    /// The period asked for, seconds (`link.where_period_s`; 0: off).
+    pub period_s: f64,
 }
 
 impl ControlSummary {
@@ -329,6 +339,12 @@ pub struct SimArmCounters {
     pub joint_limit_violations: u64,
     /// Smallest `|theta5|` over the run, degrees.
     pub min_abs_theta5_deg: Option<f64>,
+    /// ALTER ticks the true joints spent outside the host's `safety.joint_limits_deg`.
+    pub ticks_past_joint_limits: u64,
+    /// ALTER ticks the true `|theta5|` spent below `safety.wrist_singularity_deg`.
+    pub ticks_in_singularity: u64,
+    /// ALTER ticks the true position spent outside the host's workspace box.
+    pub ticks_outside_workspace: u64,
 }
 
 /// A summary file that could not be read.

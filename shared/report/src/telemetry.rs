@@ -47,6 +47,12 @@ pub struct TelemetryRow {
     /// [`telemetry_flags`].
     pub flags: u32,
     pub poses_used: u32,
+    /// Drift of the newest reading of the arm's pose from the controller against control's own
+    /// sum of corrections: millimetres and degrees (0 before any; absent in older files).
+    #[serde(default)]
+    pub drift_mm: f64,
+    #[serde(default)]
+    pub drift_deg: f64,
 }
 
 impl From<&ControlTelemetryV1> for TelemetryRow {
@@ -80,6 +86,8 @@ impl From<&ControlTelemetryV1> for TelemetryRow {
             grz_rad,
             flags: t.flags,
             poses_used: t.poses_used,
+            drift_mm: t.arm_drift[0] * 1e3,
+            drift_deg: t.arm_drift[1].to_degrees(),
         }
     }
 }
@@ -205,6 +213,7 @@ mod tests {
             },
             flags: telemetry_flags::LATE | telemetry_flags::HOLDING,
             poses_used: 9,
+            arm_drift: [0.0015, 0.002],
         };
         let mut w = TelemetryWriter::create(&p, Policy::UNLIMITED).unwrap();
         w.write(&t).unwrap();

@@ -30,4 +30,4 @@ pub use plan::{Action, Fault, FaultPlan, Planned, SimFaults};
 pub use procs::{Role, binary};
 pub use run::{Mode, Run, RunOptions, run};
 pub use status::SystemStatus;
-pub use supervisor::{Exit, Supervisor};
+pub use supervisor::{Exit, SIM_SUMMARY_FILE, Supervisor};

@@ -25,6 +25,8 @@ pub struct Observed {
     pub pose_samples: u64,
     pub rejected_frames: u64,
     pub errors: Vec<ErrorSample>,
+    /// When control's corrections first reached the arm (the first armed tick), run seconds.
+    pub armed_at_s: Option<f64>,
     /// Largest correction seen in telemetry: translation (m) and rotation (rad).
     pub max_step_m: f64,
     pub max_step_rad: f64,
@@ -121,6 +123,9 @@ impl Monitor {
                 .push(s.reply_ns.saturating_sub(s.request_ns));
             self.seen.holding_now = s.flags & telemetry_flags::HOLDING != 0;
             self.seen.armed_now = s.flags & telemetry_flags::ARMED != 0;
+            if self.seen.armed_now && self.seen.armed_at_s.is_none() {
+                self.seen.armed_at_s = Some(self.t(s.request_ns));
+            }
             if self.seen.holding_now {
                 self.seen.holding_ticks += 1;
             }

@@ -19,6 +19,8 @@ use servo_supervisor::{Fault, FaultPlan, Mode, Run, RunOptions};
 
 use crate::plots;
 
+pub mod scenarios;
+
 #[derive(Debug, Args)]
 pub struct DemoArgs {
     /// Length of the run, seconds (the scenario's own length by default).
@@ -34,6 +36,10 @@ pub struct DemoArgs {
     /// show that the arm keeps servoing.
     #[arg(long, default_value_t = 0)]
     pub kill_vision: u32,
+    /// A case of the arm, with its targets checked at the end (the run fails on a missed one):
+    /// far-start, joint-limit, singularity or drift.
+    #[arg(long, value_enum)]
+    pub scenario: Option<scenarios::ArmScenario>,
 }
 
 #[derive(Debug, Args)]
@@ -48,6 +54,9 @@ pub struct UpArgs {
 
 pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = SystemConfig::load(a.config.as_deref())?;
+    if let Some(s) = a.scenario {
+        s.apply(&mut cfg);
+    }
     if let Some(d) = a.duration {
         if !(d.is_finite() && d > 0.0) {
             bail!("--duration: expected a positive number of seconds, got {d}");
@@ -59,8 +68,23 @@ pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
     // The planned SIGKILLs of vision, spread over the moving phase.
     let from_s = scenario.motion_start_s().min(duration * 0.3);
     let plan = FaultPlan::spread(Fault::Kill, a.kill_vision, from_s, duration - 3.0);
-    let (report, _) = run_and_report(cfg, &a.out, Mode::Demo, plan, &RunOptions::default())?;
-    Ok(exit_code(&report))
+    let (report, run) = run_and_report(cfg, &a.out, Mode::Demo, plan, &RunOptions::default())?;
+    let mut code = exit_code(&report);
+    if let Some(s) = a.scenario {
+        println!("servo: scenario {}", s.name());
+        for c in s.check(&run, &report)? {
+            println!(
+                "  {} {}: {}",
+                if c.pass { "PASS" } else { "FAIL" },
+                c.target,
+                c.measured
+            );
+            if !c.pass {
+                code = ExitCode::FAILURE;
+            }
+        }
+    }
+    Ok(code)
 }
 
 pub fn up(a: UpArgs) -> anyhow::Result<ExitCode> {

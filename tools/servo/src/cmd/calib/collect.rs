@@ -1,6 +1,8 @@
 //! `servo calib hand-eye --collect N`: gathers the pose pairs from a running system: the arm's
-//! measured gripper pose (`<prefix>/robot_state`, W_H_G) and the vision's target pose
-//! (`<prefix>/poses`, C_H_O) of the same moment. A pair is taken when a good pose sample's
+//! gripper pose (W_H_G) and the vision's target pose (`<prefix>/poses`, C_H_O) of the same
+//! moment. The arm's pose is the controller's own where control reads it (`<prefix>/arm_pose`,
+//! its WHERE readings, one every `link.where_period_s`: the only source on a real VAL II), and
+//! otherwise the simulator's measured pose (`<prefix>/robot_state`, every tick). A pair is taken when a good pose sample's
 //! capture time has robot states on both sides within `--max-skew-ms` that agree (the arm is
 //! still), and the arm has moved at least `--min-move-mm` or turned `--min-turn-deg` since the
 //! last pair: move the arm between stations and hold it a moment at each.
@@ -10,6 +12,10 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use nalgebra::Isometry3;
 use servo_messages::{PoseSampleV1, RobotStateV1, ipc};
+
+/// Readings of the controller are a period apart: the pose sample must lie between two that
+/// agree, this far at most from each.
+const CONTROLLER_SKEW_NS: u64 = 1_500_000_000;
 
 /// How pairs are chosen.
 #[derive(Debug, Clone)]
@@ -31,6 +37,11 @@ pub fn collect(o: &CollectOptions) -> anyhow::Result<Vec<(Isometry3<f64>, Isomet
         .subscriber_builder()
         .create()
         .map_err(e("robot state subscriber"))?;
+    let readings = ipc::arm_pose(&node, &o.prefix)?
+        .subscriber_builder()
+        .create()
+        .map_err(e("arm pose subscriber"))?;
+    let mut from_controller = false;
     let poses = ipc::poses(&node, &o.prefix)?
         .subscriber_builder()
         .create()
@@ -57,10 +68,36 @@ pub fn collect(o: &CollectOptions) -> anyhow::Result<Vec<(Isometry3<f64>, Isomet
             );
         }
         let mut got = false;
+        while let Some(r) = readings
+            .receive()
+            .map_err(|err| ipc::IpcError::new(&o.prefix, "arm pose receive", err))?
+        {
+            if !from_controller {
+                // From now on only the controller's readings: the two sources are not mixed.
+                from_controller = true;
+                states.clear();
+                eprintln!("the arm's pose: the controller's WHERE readings");
+            }
+            seen_states += 1;
+            if states.len() == states.capacity() {
+                states.pop_front();
+            }
+            states.push_back(RobotStateV1 {
+                tick: r.tick,
+                time_ns: r.time_ns,
+                measured: r.w_h_g,
+                commanded: r.w_h_g,
+                ..Default::default()
+            });
+            got = true;
+        }
         while let Some(s) = robot
             .receive()
             .map_err(|err| ipc::IpcError::new(&o.prefix, "robot state receive", err))?
         {
+            if from_controller {
+                continue;
+            }
             seen_states += 1;
             if states.len() == states.capacity() {
                 states.pop_front();
@@ -91,8 +128,12 @@ pub fn collect(o: &CollectOptions) -> anyhow::Result<Vec<(Isometry3<f64>, Isomet
             let (Some(b), Some(a)) = (before, after) else {
                 continue;
             };
-            if p.capture_ns - b.time_ns > o.max_skew_ns || a.time_ns - p.capture_ns > o.max_skew_ns
-            {
+            let skew = if from_controller {
+                CONTROLLER_SKEW_NS.max(o.max_skew_ns)
+            } else {
+                o.max_skew_ns
+            };
+            if p.capture_ns - b.time_ns > skew || a.time_ns - p.capture_ns > skew {
                 continue;
             }
             let (gb, ga) = (b.measured.to_transform(), a.measured.to_transform());
