@@ -79,8 +79,10 @@ fn disarmed_until_armed_then_faded_in_within_the_change_limit() {
             .sum::<f64>()
             .sqrt()
             .to_degrees();
+        // What telemetry holds is what was sent, in the wire's 0.01 mm and 0.01 degree counts:
+        // two ticks' rounding on top of the limit.
         assert!(
-            dt <= max_mm + 1e-6 && dw <= max_deg + 1e-6,
+            dt <= max_mm + 0.02 && dw <= max_deg + 0.02,
             "tick {}: the correction changed by {dt:.4} mm / {dw:.4} deg",
             pair[1].tick
         );
@@ -93,7 +95,16 @@ fn disarmed_until_armed_then_faded_in_within_the_change_limit() {
 
     let r = servo_integration::report(&out);
     let pose = r.arm_pose.expect("arm_pose in report.json");
-    assert_eq!((pose.source, pose.readings), (ArmPoseSource::Controller, 1));
+    // The start pose, then one reading a second while ALTER ran (20 s), each against control's
+    // own sum of its corrections: within a tick's correction (a reply the controller did not
+    // apply shows as that much drift, until the next reading), with none injected.
+    assert_eq!(pose.source, ArmPoseSource::Controller, "{pose:?}");
+    assert!(pose.readings >= 10, "{pose:?}");
+    assert!(
+        pose.drift_mm_max.is_some_and(|d| d <= 2.1) && pose.unanswered <= 1,
+        "{pose:?}"
+    );
+    assert_eq!(pose.tool_mismatches, 0, "{pose:?}");
     let safety = r.safety.expect("safety in report.json");
     assert!(safety.armed_ticks > 0 && safety.armed_ticks < rows.len() as u64);
     assert!(

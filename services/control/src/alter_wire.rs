@@ -91,6 +91,43 @@ impl AlterWire {
     /// The counts sent (as the profile's units give them back), as the world motion the
     /// controller makes of them; the commanded set point moves by it.
     pub fn sent(&mut self, counts: &[i16; 6]) -> WorldCorrection {
+        let (made, next) = self.made(counts);
+        self.commanded = next;
+        made
+    }
+
+    /// The counts for the world motion `m`, rounded so that what the controller makes of them
+    /// is no larger than `max_step_m` / `max_step_rad` (the rounding of each component to a
+    /// count can otherwise take a correction at the limit past it, and the controller would
+    /// clip it). `None` for a correction that is not finite.
+    pub fn counts_within(
+        &self,
+        m: &WorldCorrection,
+        max_step_m: f64,
+        max_step_rad: f64,
+    ) -> Option<[i16; 6]> {
+        let mut m = *m;
+        for _ in 0..4 {
+            let counts = self.quantise(&self.encode(&m))?;
+            let (made, _) = self.made(&counts);
+            let (t, r) = (made.translation.norm(), made.rotation.norm());
+            if t <= max_step_m + 1e-12 && r <= max_step_rad + 1e-12 {
+                return Some(counts);
+            }
+            // Shrink by what rounding added, and a count more.
+            let k = ((max_step_m - 1e-5) / t.max(1e-300))
+                .min((max_step_rad - 1e-2f64.to_radians()) / r.max(1e-300))
+                .clamp(0.0, 1.0);
+            m = WorldCorrection {
+                translation: m.translation * k,
+                rotation: m.rotation * k,
+            };
+        }
+        self.quantise(&self.encode(&m))
+    }
+
+    /// The world motion the controller makes of `counts`, and the set point it leads to.
+    fn made(&self, counts: &[i16; 6]) -> (WorldCorrection, Transform) {
         let v = self.units.to_mm_deg(counts);
         let c = Correction::from_mm_deg(v);
         let (t, r) = parts(&c);
@@ -106,12 +143,14 @@ impl AlterWire {
             ),
             (false, AlterFrame::Tool) => self.nominal * pose(t, r),
         };
-        self.commanded = next;
         let w = world_motion_between(&s, &next);
-        WorldCorrection {
-            translation: w.translation,
-            rotation: w.rotation_vector(),
-        }
+        (
+            WorldCorrection {
+                translation: w.translation,
+                rotation: w.rotation_vector(),
+            },
+            next,
+        )
     }
 
     /// The counts for `c`, as the driver will quantise them (for tests and previews).
@@ -179,6 +218,29 @@ mod tests {
             let (dt, _) = servo_geometry::distance(&modelled, &w.commanded);
             assert!(dt < 1e-12);
         }
+    }
+
+    #[test]
+    fn a_correction_at_the_limit_is_not_rounded_past_it() {
+        let p = AlterProfile::default();
+        let w = AlterWire::new(&p, &start());
+        let (max_m, max_rad) = (0.002, 0.5f64.to_radians());
+        // 2 mm along a direction whose components all round up.
+        let d = Vector3::new(1.0, 1.0, 1.0).normalize();
+        let m = WorldCorrection {
+            translation: d * max_m,
+            rotation: Vector3::new(0.3, -0.3, 0.3).normalize() * max_rad,
+        };
+        let plain = w.quantise(&w.encode(&m)).unwrap();
+        let within = w.counts_within(&m, max_m, max_rad).unwrap();
+        let (made_plain, _) = w.made(&plain);
+        let (made, _) = w.made(&within);
+        assert!(
+            made_plain.translation.norm() > max_m,
+            "the case rounds up: {plain:?}"
+        );
+        assert!(made.translation.norm() <= max_m && made.rotation.norm() <= max_rad);
+        assert!(made.translation.norm() > max_m - 2e-5, "{within:?}");
     }
 
     #[test]

@@ -79,6 +79,9 @@ struct DriverLink {
     where_answer: servo_config::link::WhereAnswer,
     /// The profile's frame and mode, and the controller's commanded set point.
     wire: AlterWire,
+    /// The controller's per-cycle limits (what is sent never rounds past them).
+    max_step_m: f64,
+    max_step_rad: f64,
 }
 
 impl DriverLink {
@@ -93,6 +96,8 @@ impl DriverLink {
             term_len: 0,
             where_answer: profile.where_answer,
             wire: AlterWire::new(profile, start),
+            max_step_m: profile.max_step_mm * 1e-3,
+            max_step_rad: profile.max_step_deg.to_radians(),
         }
     }
 
@@ -135,8 +140,10 @@ impl AlterLink for DriverLink {
     }
 
     fn reply(&mut self, tick: u16, c: &WorldCorrection) -> Option<WorldCorrection> {
-        let lc = self.wire.encode(c);
-        let q = self.driver.reply(tick, &lc).ok()?;
+        let counts = self
+            .wire
+            .counts_within(c, self.max_step_m, self.max_step_rad)?;
+        let q = self.driver.reply_counts(tick, &counts).ok()?;
         Some(self.wire.sent(&q.counts))
     }
 

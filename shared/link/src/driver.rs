@@ -234,6 +234,13 @@ impl HostDriver {
         Ok(q)
     }
 
+    /// Sends the reply to request `tick` with counts quantised by the caller.
+    pub fn reply_counts(&mut self, tick: u16, counts: &[i16; 6]) -> Result<Quantised, LinkError> {
+        let q = self.link.reply_counts(monotonic_ns(), tick, counts)?;
+        self.flush()?;
+        Ok(q)
+    }
+
     /// Asks the controller to end ALTER (ALT_OFF).
     pub fn end_alter(&mut self) -> Result<(), LinkError> {
         self.link.end_alter(monotonic_ns())?;

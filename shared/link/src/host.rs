@@ -300,6 +300,32 @@ impl HostLink {
     /// Queues the reply (ALT_DATA) for `tick`. In host-timed mode `tick` is only echoed.
     pub fn reply(&mut self, now: u64, tick: u16, c: &Correction) -> Result<Quantised, LinkError> {
         let q = self.units.quantise(c)?;
+        self.reply_quantised(now, tick, q)
+    }
+
+    /// Queues the reply for `tick` with counts the caller quantised itself.
+    pub fn reply_counts(
+        &mut self,
+        now: u64,
+        tick: u16,
+        counts: &[i16; 6],
+    ) -> Result<Quantised, LinkError> {
+        self.reply_quantised(
+            now,
+            tick,
+            Quantised {
+                counts: *counts,
+                saturated: false,
+            },
+        )
+    }
+
+    fn reply_quantised(
+        &mut self,
+        now: u64,
+        tick: u16,
+        q: Quantised,
+    ) -> Result<Quantised, LinkError> {
         let msg = AltData {
             tick,
             counts: q.counts,

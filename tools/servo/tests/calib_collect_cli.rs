@@ -1,12 +1,14 @@
 //! `servo calib hand-eye --collect` against a running "system" that this test plays: it
-//! publishes robot states (the arm holding still at stations, then moving on) and pose samples
+//! publishes the arm's pose (the arm holding still at stations, then moving on) and pose samples
 //! of the target on iceoryx2 under a prefix of its own; the command gathers the pairs, writes
-//! them and recovers the hand-eye transform they were made with.
+//! them and recovers the hand-eye transform they were made with. The arm's pose comes as the
+//! simulator gives it (`robot_state`, every 4 ms), or as control reads it from a real VAL II
+//! (`arm_pose`, its WHERE readings, every 200 ms here).
 
 use std::{process::Command, time::Duration};
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use servo_messages::{PoseSampleV1, PoseV1, RobotStateV1, ipc, pose_status};
+use servo_messages::{ArmReadingV1, PoseSampleV1, PoseV1, RobotStateV1, ipc, pose_status};
 use servo_rt::{PeriodicTimer, monotonic_ns};
 
 fn iso(t: [f64; 3], r: [f64; 3]) -> Isometry3<f64> {
@@ -24,9 +26,25 @@ fn wire(x: &Isometry3<f64>) -> PoseV1 {
     }
 }
 
+/// Where the arm's pose comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ArmSource {
+    Simulator,
+    Controller,
+}
+
 #[test]
-fn collects_pairs_from_the_running_system_and_calibrates() {
-    let prefix = format!("calibtest{}", std::process::id());
+fn collects_pairs_from_the_simulators_robot_state_and_calibrates() {
+    collects_and_calibrates(ArmSource::Simulator);
+}
+
+#[test]
+fn collects_pairs_from_the_controllers_where_readings_and_calibrates() {
+    collects_and_calibrates(ArmSource::Controller);
+}
+
+fn collects_and_calibrates(source: ArmSource) {
+    let prefix = format!("calibtest{}{:?}", std::process::id(), source);
     let dir = tempfile::tempdir().expect("tempdir");
     let cfg = dir.path().join("system.toml");
     std::fs::write(
@@ -52,6 +70,11 @@ fn collects_pairs_from_the_running_system_and_calibrates() {
 
     let node = ipc::node("calib-test-system").expect("node");
     let robot = ipc::robot_state(&node, &prefix)
+        .expect("service")
+        .publisher_builder()
+        .create()
+        .expect("publisher");
+    let readings = ipc::arm_pose(&node, &prefix)
         .expect("service")
         .publisher_builder()
         .create()
@@ -90,8 +113,14 @@ fn collects_pairs_from_the_running_system_and_calibrates() {
         .spawn()
         .expect("start servo calib hand-eye --collect");
 
-    // Visit the stations in turn (100 ms each, a robot state every 4 ms, a pose every 20 ms),
-    // round and round, until the command has its pairs (or a generous deadline passes).
+    // Visit the stations in turn (100 ms each, a robot state every 4 ms, a pose every 20 ms; with
+    // the controller's readings 1 s each and a reading every 200 ms), round and round, until the
+    // command has its pairs (or a generous deadline passes).
+    let dwell_ticks = if source == ArmSource::Simulator {
+        25
+    } else {
+        250
+    };
     let mut timer = PeriodicTimer::new(Duration::from_millis(4)).expect("timer");
     let deadline = monotonic_ns() + 60_000_000_000;
     let (mut tick, mut seq) = (0u64, 0u64);
@@ -104,17 +133,30 @@ fn collects_pairs_from_the_running_system_and_calibrates() {
             "the command did not finish in 60 s"
         );
         let w = timer.wait().expect("wait");
-        let station = &stations[((tick / 25) % stations.len() as u64) as usize];
-        robot
-            .send_copy(RobotStateV1 {
-                tick,
-                time_ns: w.woke_ns,
-                commanded: wire(station),
-                measured: wire(station),
-                alter_on: 0,
-                consecutive_misses: 0,
-            })
-            .expect("send robot state");
+        let station = &stations[((tick / dwell_ticks) % stations.len() as u64) as usize];
+        match source {
+            ArmSource::Simulator => robot
+                .send_copy(RobotStateV1 {
+                    tick,
+                    time_ns: w.woke_ns,
+                    commanded: wire(station),
+                    measured: wire(station),
+                    alter_on: 0,
+                    consecutive_misses: 0,
+                })
+                .map(|_| ())
+                .expect("send robot state"),
+            ArmSource::Controller if tick % 50 == 0 => readings
+                .send_copy(ArmReadingV1 {
+                    tick,
+                    time_ns: w.woke_ns,
+                    w_h_g: wire(station),
+                    ..Default::default()
+                })
+                .map(|_| ())
+                .expect("send arm reading"),
+            ArmSource::Controller => {}
+        }
         if tick % 5 == 2 {
             let c_h_o = (station * g_h_c).inverse() * b_h_o;
             let now = monotonic_ns();
