@@ -7,6 +7,8 @@
 //! - [`replay`]: a real camera or a video file through OpenCV's VideoCapture, and a folder of
 //!   images replayed at a given rate.
 //!
+//! - [`v4l2_source`]: a V4L2 device through `servo-v4l2`: the driver's timestamps moved to
+//!   mid-exposure, dropped frames counted, the one copy into the loan converting to grey.
 //! - [`fault`]: injected faults (black, saturated, wrong-size, partial frames, none at all).
 //!
 //! Both write straight into a borrowed buffer (the shared-memory loan of the frame service), so
@@ -16,6 +18,7 @@ pub mod fault;
 pub mod replay;
 pub mod robot_track;
 pub mod synthetic;
+pub mod v4l2_source;
 
 /// A frame source failed.
 #[derive(Debug, thiserror::Error)]

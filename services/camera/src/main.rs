@@ -23,6 +23,7 @@ use servo_camera::{
     replay::{FrameSource, ImageFolder, VideoSource},
     robot_track::RobotTrack,
     synthetic::SyntheticCamera,
+    v4l2_source::V4l2Source,
 };
 use servo_config::{SystemConfig, camera::SourceKind};
 use servo_messages::{FrameHeaderV1, PoseV1, TruthV1, field, ipc, pixel_format};
@@ -75,6 +76,8 @@ fn main() -> ExitCode {
 enum Source {
     Synthetic(Box<SyntheticCamera>),
     Replay(Box<dyn FrameSource>),
+    /// Paced and stamped by the driver.
+    V4l2(Box<V4l2Source>),
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
@@ -121,10 +124,30 @@ fn run(args: Args) -> anyhow::Result<()> {
             }
             Source::Replay(Box::new(folder))
         }
+        SourceKind::V4l2 => {
+            let src = V4l2Source::open(&cfg)?;
+            let n = src.negotiated();
+            eprintln!(
+                "servo-camera: {}: {}x{} {} (stride {}) at {:.2} Hz, exposure {}",
+                cfg.camera.path.as_deref().unwrap_or_default(),
+                n.width,
+                n.height,
+                n.format,
+                n.stride,
+                n.frame_rate_hz,
+                n.exposure_us
+                    .map_or("the device's own".into(), |us| format!("{us} us"))
+            );
+            Source::V4l2(Box::new(src))
+        }
     };
     let (width, height) = match &source {
         Source::Synthetic(s) => s.frame_size(),
         Source::Replay(r) => r.size(),
+        Source::V4l2(v) => {
+            let n = v.negotiated();
+            (n.width as usize, n.height as usize)
+        }
     };
     let frame_bytes = width * height;
     // Interlaced or not, a frame holds every line; vision picks its field.
@@ -153,7 +176,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let period = Duration::from_secs_f64(1.0 / cfg.camera.frame_rate_hz);
     let mut timer = PeriodicTimer::new(period)?;
     let mut track = RobotTrack::default();
-    let readout_ns = (cfg.camera.synthetic.readout_ms * 1e6) as u64;
+    let readout_ns = (cfg.camera.readout_ms * 1e6) as u64;
     let max_lead_ns = (period.as_nanos() as u64) * 8 / 10;
     let mut render_lead_ns = 3_000_000u64.min(max_lead_ns);
     let mut sequence = 0u64;
@@ -174,7 +197,10 @@ fn run(args: Args) -> anyhow::Result<()> {
         if args.frames.is_some_and(|n| sequence >= n) {
             break;
         }
-        timer.wait()?;
+        // The V4L2 source waits on the driver; the others on the timer.
+        if !matches!(source, Source::V4l2(_)) {
+            timer.wait()?;
+        }
         let woke_ns = monotonic_ns();
         // The synthetic camera renders ahead: it takes the exposure a measured rendering time
         // after waking, so that the frame leaves `readout_ms` after its capture (a real camera
@@ -183,7 +209,7 @@ fn run(args: Args) -> anyhow::Result<()> {
             Source::Synthetic(_) => (woke_ns + render_lead_ns)
                 .saturating_sub(readout_ns)
                 .max(woke_ns),
-            Source::Replay(_) => woke_ns,
+            Source::Replay(_) | Source::V4l2(_) => woke_ns,
         };
         while let Some(s) = robot_sub
             .receive()
@@ -195,7 +221,21 @@ fn run(args: Args) -> anyhow::Result<()> {
             .loan_slice(frame_bytes)
             .map_err(|e| ipc::IpcError::new(prefix, "cannot loan a frame", e))?;
         let mut truth = None;
+        let mut capture_ns = capture_ns;
         let produced = match &mut source {
+            // A failed, unplugged or silent camera ends the process with the reason: the
+            // supervisor (or systemd) restarts it, and control holds meanwhile.
+            Source::V4l2(v) => {
+                let c = v.next_into(sample.payload_mut())?;
+                capture_ns = c.capture_ns;
+                if c.dropped_before > 0 {
+                    eprintln!(
+                        "servo-camera: the driver dropped {} frames before frame {}",
+                        c.dropped_before, c.sequence
+                    );
+                }
+                true
+            }
             Source::Synthetic(cam) => match track.pose_at(capture_ns) {
                 None => {
                     if !waiting_noted {
@@ -285,6 +325,13 @@ fn run(args: Args) -> anyhow::Result<()> {
         "servo-camera: {sequence} frames published, {} overruns",
         timer.overruns()
     );
+    if let Source::V4l2(v) = &source {
+        let c = v.counts();
+        eprintln!(
+            "servo-camera: V4L2: {} frames, {} dropped by the driver, {} out of order",
+            c.frames, c.dropped, c.out_of_order
+        );
+    }
     if let Some(win) = &fault_window {
         eprintln!(
             "servo-camera: fault {}: {faulty_frames} frames",

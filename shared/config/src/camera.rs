@@ -80,6 +80,53 @@ pub enum SourceKind {
     Video,
     /// A folder of images replayed at `frame_rate_hz`.
     Images,
+    /// A V4L2 device (`camera.path`, `/dev/videoN` or a `/dev/v4l/by-id` name), mmap
+    /// streaming, stamped by the driver.
+    V4l2,
+}
+
+/// V4L2's own settings (`[camera.v4l2]`); the device, the size and the rate are
+/// `camera.path`, `camera.intrinsics` and `camera.frame_rate_hz`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct V4l2Section {
+    /// `GREY` (Y8), `Y16`, `YUYV`, or `MJPG` (decoded on the CPU, with a warning).
+    pub pixel_format: V4l2PixelFormat,
+    /// Manual exposure, microseconds (absent: the device's own).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub exposure_us: Option<u32>,
+    /// Gain, in the device's units (absent: the device's own).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gain: Option<i64>,
+    /// Driver buffers (at least 2).
+    pub buffers: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum V4l2PixelFormat {
+    #[serde(rename = "GREY", alias = "Y8")]
+    Grey,
+    #[serde(rename = "Y16")]
+    Y16,
+    #[serde(rename = "YUYV")]
+    Yuyv,
+    #[serde(rename = "MJPG")]
+    Mjpeg,
+}
+
+impl Default for V4l2Section {
+    fn default() -> Self {
+        Self {
+            pixel_format: V4l2PixelFormat::Grey,
+            exposure_us: None,
+            gain: None,
+            buffers: 4,
+        }
+    }
+}
+
+fn default_readout_ms() -> f64 {
+    0.5
 }
 
 /// How the synthetic camera differs from the camera vision is told about, and how it degrades
@@ -104,11 +151,6 @@ pub struct SyntheticSection {
     pub dot_level: u8,
     /// Seed of the noise generator (runs are repeatable).
     pub seed: u64,
-    /// Time from the middle of the exposure to the frame being available, milliseconds: the
-    /// camera's readout and transfer. The synthetic camera renders ahead of the capture time by
-    /// its own measured rendering time, so that its frames leave this long after their capture,
-    /// whatever the simulator's rendering costs (a frame that took longer leaves late).
-    pub readout_ms: f64,
 }
 
 impl Default for SyntheticSection {
@@ -123,7 +165,6 @@ impl Default for SyntheticSection {
             background_level: 220,
             dot_level: 30,
             seed: 1,
-            readout_ms: 0.5,
         }
     }
 }
@@ -169,14 +210,6 @@ impl Validate for SyntheticSection {
             0.9,
             "(fraction)",
         );
-        range_f64(
-            issues,
-            &format!("{key}.readout_ms"),
-            self.readout_ms,
-            0.0,
-            1000.0,
-            "milliseconds",
-        );
         if self.background_level.abs_diff(self.dot_level) < 20 {
             issues.push(Issue::new(
                 format!("{key}.dot_level"),
@@ -206,9 +239,18 @@ pub struct CameraSection {
     /// Use one field of an interlaced frame (every other line).
     #[serde(default)]
     pub field_only: bool,
+    /// Time from the middle of the exposure to the frame being complete, milliseconds: the
+    /// readout (a V4L2 buffer stamped at the end of the frame is moved back by it and half the
+    /// exposure). The synthetic camera renders ahead by its own measured rendering time, so that
+    /// its frames leave this long after their capture.
+    #[serde(default = "default_readout_ms")]
+    pub readout_ms: f64,
     /// The synthetic source.
     #[serde(default)]
     pub synthetic: SyntheticSection,
+    /// The V4L2 source.
+    #[serde(default)]
+    pub v4l2: V4l2Section,
 }
 
 impl Validate for CameraSection {
@@ -223,7 +265,25 @@ impl Validate for CameraSection {
             2000.0,
             "frames per second",
         );
-        if matches!(self.source, SourceKind::Video | SourceKind::Images) && self.path.is_none() {
+        range_f64(
+            issues,
+            &format!("{key}.readout_ms"),
+            self.readout_ms,
+            0.0,
+            1000.0,
+            "milliseconds",
+        );
+        if self.v4l2.buffers < 2 || self.v4l2.buffers > 32 {
+            issues.push(Issue::new(
+                format!("{key}.v4l2.buffers"),
+                format!("expected 2 to 32 buffers, got {}", self.v4l2.buffers),
+            ));
+        }
+        if matches!(
+            self.source,
+            SourceKind::Video | SourceKind::Images | SourceKind::V4l2
+        ) && self.path.is_none()
+        {
             issues.push(Issue::new(
                 format!("{key}.path"),
                 "expected a device, file or folder for this source",

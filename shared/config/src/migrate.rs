@@ -17,11 +17,18 @@ pub struct Rename {
 }
 
 /// Every key renamed in this release.
-pub const RENAMED: &[Rename] = &[Rename {
-    old: "logging.telemetry",
-    new: "logging.telemetry_csv",
-    release: "0.2",
-}];
+pub const RENAMED: &[Rename] = &[
+    Rename {
+        old: "logging.telemetry",
+        new: "logging.telemetry_csv",
+        release: "0.2",
+    },
+    Rename {
+        old: "camera.synthetic.readout_ms",
+        new: "camera.readout_ms",
+        release: "0.3",
+    },
+];
 
 /// Why a file cannot be migrated.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -114,11 +121,25 @@ mod tests {
     fn an_old_key_moves_to_its_new_name_and_comments_stay() {
         let text = "# my cell\n[logging]\n# rows per tick\ntelemetry = false\nlevel = \"debug\"\n";
         let (out, done) = apply_text(text).unwrap().unwrap();
-        assert_eq!(done, RENAMED);
+        assert_eq!(done, RENAMED[..1]);
         assert!(out.contains("# my cell"), "{out}");
         assert!(out.contains("telemetry_csv = false"), "{out}");
         assert!(!out.contains("telemetry ="), "{out}");
         assert!(out.contains("level = \"debug\""), "{out}");
+    }
+
+    #[test]
+    fn the_synthetic_cameras_readout_becomes_every_cameras() {
+        let text =
+            "[camera]\nsource = \"synthetic\"\n\n[camera.synthetic]\nseed = 3\nreadout_ms = 0.8\n";
+        let (out, done) = apply_text(text).unwrap().unwrap();
+        assert_eq!(done, RENAMED[1..]);
+        let doc: DocumentMut = out.parse().unwrap();
+        assert_eq!(doc["camera"]["readout_ms"].as_float(), Some(0.8), "{out}");
+        assert!(
+            doc["camera"]["synthetic"].get("readout_ms").is_none(),
+            "{out}"
+        );
     }
 
     #[test]

@@ -146,7 +146,8 @@ fn the_real_arm_template_is_valid_and_says_what_a_real_arm_needs() {
     assert_eq!(cfg.control.arming, control::Arming::Operator);
     assert_eq!(cfg.link.profile.start, link::AlterStart::TerminalCommand);
     assert!(cfg.scenario.desired_steps.is_empty());
-    assert_eq!(cfg.camera.source, camera::SourceKind::Video);
+    assert_eq!(cfg.camera.source, camera::SourceKind::V4l2);
+    assert_eq!(cfg.camera.v4l2.exposure_us, Some(1000));
 }
 
 #[test]

@@ -58,6 +58,9 @@ enum Command {
     Design(cmd::design::DesignCmd),
     /// Simulate a controller on a scenario: design model or multi-rate six-coordinate model.
     Simulate(cmd::simulate::SimulateArgs),
+    /// The V4L2 cameras of this machine: list them, probe one (formats, controls, timestamps).
+    #[command(subcommand)]
+    Camera(cmd::camera::CameraCmd),
     /// Performance measurements: frame transport (iceoryx2 against a Unix socket), fast ticks.
     #[command(subcommand)]
     Bench(cmd::bench::BenchCmd),
@@ -90,6 +93,7 @@ fn main() -> ExitCode {
         Command::Design(c) => cmd::design::run(c),
         Command::Simulate(a) => cmd::simulate::run(a),
         Command::Bench(c) => cmd::bench::run(c),
+        Command::Camera(c) => cmd::camera::run(c),
     };
     match result {
         Ok(code) => code,

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod calib;
+pub mod camera;
 pub mod config;
 pub mod demo;
 pub mod design;
