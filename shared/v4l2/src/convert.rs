@@ -20,6 +20,7 @@ pub fn to_grey(n: &Negotiated, src: &[u8], dst: &mut [u8]) -> bool {
         return false;
     }
     match n.format {
+        PixelFormat::Grey if stride == w => dst[..w * h].copy_from_slice(&src[..w * h]),
         PixelFormat::Grey => {
             for (row, out) in dst.chunks_exact_mut(w).take(h).enumerate() {
                 out.copy_from_slice(&src[row * stride..row * stride + w]);

@@ -21,6 +21,9 @@ pub fn monotonic_ns() -> u64 {
 }
 
 fn sleep_until(t_ns: u64) {
+    if monotonic_ns() >= t_ns {
+        return;
+    }
     let ts = libc::timespec {
         tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
         tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
