@@ -8,6 +8,7 @@ PACKAGES=(
   libopencv-dev clang libclang-dev pkg-config   # the opencv crate over the system OpenCV 4.6
   libfontconfig1-dev libfreetype-dev fonts-dejavu-core  # plotters' text in the PNG/SVG plots
   rt-tests                                      # cyclictest, to compare `servo jitter` with
+  chromium                                      # the live page's end-to-end test (tests/view.rs)
 )
 
 missing=()

@@ -1,6 +1,8 @@
 //! Helpers of the end-to-end tests: where the binaries are, a configuration with a service
 //! prefix of its own (so tests never meet a running system), and running `servo` with a timeout.
 
+pub mod browser;
+
 use std::{
     path::{Path, PathBuf},
     process::{Command, Output, Stdio},

@@ -1,7 +1,8 @@
 //! `servo-vision`: the vision process. Waits on the frame event, takes the newest frame (never a
 //! queue of stale ones), finds the dots and estimates the pose *in place in the shared-memory
 //! sample the camera wrote*, and publishes a pose sample on `<prefix>/poses` with its timestamps
-//! and status; a rejected frame is published as such, with its reason.
+//! and status; a rejected frame is published as such, with its reason. Then the frame's dots on
+//! `<prefix>/dots` (in grid order, or a rejected frame's blobs), for the live page and recordings.
 //!
 //! It can be killed and restarted at any time (`servo restart vision`): the control process
 //! holds the arm while no poses come and resumes without a jump.
@@ -19,7 +20,7 @@ use std::{
 use anyhow::Context;
 use clap::Parser;
 use servo_config::{SystemConfig, vision::EstimatorKind};
-use servo_messages::{PoseSampleV1, PoseV1, estimator_id, ipc, pixel_format, pose_status};
+use servo_messages::{DotsV1, PoseSampleV1, PoseV1, estimator_id, ipc, pixel_format, pose_status};
 use servo_models::CameraModel;
 use servo_rt::monotonic_ns;
 use servo_vision::{GrayImage, Rejection, Tracker};
@@ -111,6 +112,12 @@ fn run(args: Args) -> anyhow::Result<()> {
         .create()
         .map_err(|e| ipc::IpcError::new(prefix, "pose publisher", e))?;
     let pose_events = ipc::notifier(&node, prefix, ipc::names::POSES)?;
+    // The dots of each frame, for the live page and the recorder (control never reads them).
+    let dots_pub = ipc::dots(&node, prefix)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| ipc::IpcError::new(prefix, "dots publisher", e))?;
+    let mut dots = DotsV1::default();
     let pid = std::process::id();
     eprintln!(
         "servo-vision: {:?} estimator on {prefix}/frames -> {prefix}/poses ({})",
@@ -171,6 +178,10 @@ fn run(args: Args) -> anyhow::Result<()> {
         } else {
             None
         };
+        dots.frame_sequence = h.sequence;
+        dots.capture_ns = h.capture_ns;
+        dots.count = 0;
+        dots.ordered = 0;
         match image {
             None => sample.status = pose_status::BAD_FRAME,
             Some(img) => match tracker.process(img) {
@@ -180,10 +191,13 @@ fn run(args: Args) -> anyhow::Result<()> {
                     sample.reprojection_rms_px = est.rms_px;
                     sample.estimator = estimator_code(est.estimator);
                     sample.status = pose_status::OK;
+                    dots.set_points(tracker.dots().iter().copied());
+                    dots.ordered = 1;
                 }
                 Err(r) => {
                     rejected += 1;
                     sample.status = status_of(&r);
+                    dots.set_points(tracker.blobs().iter().map(|b| [b.x, b.y]));
                     if rejected.is_power_of_two() {
                         eprintln!(
                             "servo-vision: frame {} rejected: {r} ({rejected} so far)",
@@ -201,6 +215,10 @@ fn run(args: Args) -> anyhow::Result<()> {
         pose_events
             .notify()
             .map_err(|e| ipc::IpcError::new(prefix, "pose notify", e))?;
+        // After the pose: a viewer's sample never delays control's.
+        dots_pub
+            .send_copy(dots)
+            .map_err(|e| ipc::IpcError::new(prefix, "dots send", e))?;
         sequence += 1;
     }
     eprintln!(

@@ -21,6 +21,7 @@ pub mod scenario;
 pub mod simulator;
 pub mod target;
 pub mod validate;
+pub mod view;
 pub mod vision;
 
 use std::path::Path;
@@ -72,6 +73,12 @@ pub struct SystemConfig {
     /// Where logs and histograms go.
     #[serde(default)]
     pub logging: logging::LoggingSection,
+    /// The operator's live page.
+    #[serde(default)]
+    pub view: view::ViewSection,
+    /// What `--record FILE.mcap` writes.
+    #[serde(default)]
+    pub record: view::RecordSection,
 }
 
 /// Global settings.
@@ -203,6 +210,8 @@ impl Validate for SystemConfig {
         self.simulator.validate("simulator", issues);
         self.scenario.validate("scenario", issues);
         self.logging.validate("logging", issues);
+        self.view.validate("view", issues);
+        self.record.validate("record", issues);
         self.validate_across(issues);
     }
 }

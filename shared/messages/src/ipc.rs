@@ -4,6 +4,7 @@
 //! |---|---|---|---|
 //! | `frames` | `[u8]` image, user header [`FrameHeaderV1`] | camera | vision |
 //! | `poses` | [`PoseSampleV1`] | vision | control, supervisor |
+//! | `dots` | [`DotsV1`] | vision | the live page and the recorder |
 //! | `robot_state` | [`RobotStateV1`] | valii-sim | camera (synthetic), control (start pose) |
 //! | `telemetry` | [`ControlTelemetryV1`] | control | supervisor (progress, status, report) |
 //! | `truth` | [`TruthV1`] | camera (synthetic) | supervisor (scoring) |
@@ -33,7 +34,7 @@ use iceoryx2::{
 use iceoryx2::service::port_factory::request_response;
 
 use crate::{
-    ArmingV1, CommandReplyV1, CommandV1, ControlTelemetryV1, FrameHeaderV1, PoseSampleV1,
+    ArmingV1, CommandReplyV1, CommandV1, ControlTelemetryV1, DotsV1, FrameHeaderV1, PoseSampleV1,
     RobotStateV1, TruthV1,
 };
 
@@ -41,6 +42,7 @@ use crate::{
 pub mod names {
     pub const FRAMES: &str = "frames";
     pub const POSES: &str = "poses";
+    pub const DOTS: &str = "dots";
     pub const ROBOT_STATE: &str = "robot_state";
     pub const TELEMETRY: &str = "telemetry";
     pub const TRUTH: &str = "truth";
@@ -158,6 +160,14 @@ pub fn poses(
     prefix: &str,
 ) -> Result<publish_subscribe::PortFactory<ipc::Service, PoseSampleV1, ()>, IpcError> {
     fixed(node, prefix, names::POSES, 8)
+}
+
+/// The dots vision found per frame (viewers only).
+pub fn dots(
+    node: &Node<ipc::Service>,
+    prefix: &str,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, DotsV1, ()>, IpcError> {
+    fixed(node, prefix, names::DOTS, 8)
 }
 
 /// The robot-state service.

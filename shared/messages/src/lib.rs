@@ -152,6 +152,56 @@ impl PoseSampleV1 {
     }
 }
 
+/// Most dots a [`DotsV1`] sample holds (the paper's target has 25).
+pub const MAX_DOTS: usize = 64;
+
+/// The dots vision found in one frame, for viewers and recordings (`<prefix>/dots`; control
+/// never reads it). Published right after the frame's [`PoseSampleV1`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("servo::DotsV1")]
+pub struct DotsV1 {
+    /// The frame they were found in.
+    pub frame_sequence: u64,
+    pub capture_ns: u64,
+    /// 1: the target's dots in grid order (dot (row, col) at `row * cols + col`), as the pose
+    /// used them; 0: the blobs of a rejected frame, unordered.
+    pub ordered: u32,
+    /// Points used in `points`.
+    pub count: u32,
+    /// Centres in pixels of the frame (x, y).
+    pub points: [[f32; 2]; MAX_DOTS],
+}
+
+impl Default for DotsV1 {
+    fn default() -> Self {
+        Self {
+            frame_sequence: 0,
+            capture_ns: 0,
+            ordered: 0,
+            count: 0,
+            points: [[0.0; 2]; MAX_DOTS],
+        }
+    }
+}
+
+impl DotsV1 {
+    /// The points in use.
+    pub fn points(&self) -> &[[f32; 2]] {
+        &self.points[..(self.count as usize).min(MAX_DOTS)]
+    }
+
+    /// Fills `points` from `centres` (at most [`MAX_DOTS`]).
+    pub fn set_points(&mut self, centres: impl IntoIterator<Item = [f64; 2]>) {
+        let mut n = 0;
+        for (slot, c) in self.points.iter_mut().zip(centres) {
+            *slot = [c[0] as f32, c[1] as f32];
+            n += 1;
+        }
+        self.count = n as u32;
+    }
+}
+
 /// The simulated arm's state, once a tick (published by `valii-sim`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]

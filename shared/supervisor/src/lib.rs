@@ -12,11 +12,13 @@
 //! - [`commands`]: the command channel `<prefix>/commands`, and its audit log.
 //! - [`run`]: one run: the processes, the plan, the commands and the monitor in one loop.
 //! - [`report`]: the typed run report (`report.json`) built from what the run saw.
+//! - [`live`]: the newest status shared in-process with a viewer (the live page).
 //!
 //! None of this is in the control process: the real-time thread never waits on the supervisor.
 
 pub mod arming;
 pub mod commands;
+pub mod live;
 pub mod misses;
 pub mod monitor;
 pub mod plan;
@@ -26,6 +28,7 @@ pub mod run;
 pub mod status;
 mod supervisor;
 
+pub use live::{LiveSnapshot, LiveStatus};
 pub use plan::{Action, Fault, FaultPlan, Planned, SimFaults};
 pub use procs::{Role, binary};
 pub use run::{Mode, Run, RunOptions, run};

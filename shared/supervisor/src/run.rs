@@ -21,6 +21,7 @@ use servo_scenario::Scenario;
 use crate::{
     arming::ArmingSender,
     commands::{CommandServer, Incoming},
+    live::LiveStatus,
     monitor::{Monitor, Observed},
     plan::{Action, FaultPlan},
     procs::Role,
@@ -39,6 +40,8 @@ pub enum Mode {
 pub struct RunOptions {
     /// Sample each process's resident memory this often, seconds (0: never).
     pub memory_every_s: f64,
+    /// Where the run shares its newest status with an in-process viewer (the live page).
+    pub live: Option<Arc<LiveStatus>>,
 }
 
 /// One resident-memory sample of a process.
@@ -342,12 +345,18 @@ pub fn run(
     let started = Instant::now();
     let mut last_line = Instant::now();
     let mut failure = None;
-    loop {
+    let ended = loop {
         std::thread::park_timeout(Duration::from_millis(20));
         turn.monitor.drain();
         let t = servo_rt::monotonic_ns().saturating_sub(epoch_ns) as f64 * 1e-9;
-        if stop.load(Ordering::Relaxed) || turn.stop_asked || t >= duration {
-            break;
+        if stop.load(Ordering::Relaxed) {
+            break "stopped by a signal (Ctrl-C or SIGTERM)".to_string();
+        }
+        if turn.stop_asked {
+            break "stopped by the operator".to_string();
+        }
+        if t >= duration {
+            break format!("the run's {duration:.0} s are over");
         }
         if let Some(e) = turn.sup.watch()? {
             let (what, role, how) = match &e {
@@ -358,8 +367,9 @@ pub fn run(
                 "servo: {what} ({how}): ALTER is over; see {}. Not restarting it; stopping.",
                 turn.sup.log_of(role).display()
             );
+            let why = format!("{} ({how})", what.to_lowercase());
             failure = Some(e);
-            break;
+            break why;
         }
         while let Some(cmd) = turn.commands.receive()? {
             let (accepted, message) = turn.answer(&cmd, t)?;
@@ -370,6 +380,9 @@ pub fn run(
         for a in due {
             turn.act(a, t)?;
         }
+        if let Some(live) = &options.live {
+            live.set(turn.status(t), epoch_ns);
+        }
         turn.sample_memory(t, options.memory_every_s);
         turn.keep_files_in_bounds(t);
         if last_line.elapsed() >= Duration::from_secs(1) {
@@ -378,6 +391,9 @@ pub fn run(
             println!("{line}");
             turn.last_progress = line;
         }
+    };
+    if let Some(live) = &options.live {
+        live.end(ended);
     }
     turn.sup.stop();
     turn.monitor.drain();

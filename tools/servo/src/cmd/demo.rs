@@ -34,6 +34,8 @@ pub struct DemoArgs {
     /// show that the arm keeps servoing.
     #[arg(long, default_value_t = 0)]
     pub kill_vision: u32,
+    #[command(flatten)]
+    pub live: super::live::LiveArgs,
 }
 
 #[derive(Debug, Args)]
@@ -44,6 +46,8 @@ pub struct UpArgs {
     /// Folder for logs and histograms (`logging.out_dir` by default).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub live: super::live::LiveArgs,
 }
 
 pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
@@ -59,7 +63,14 @@ pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
     // The planned SIGKILLs of vision, spread over the moving phase.
     let from_s = scenario.motion_start_s().min(duration * 0.3);
     let plan = FaultPlan::spread(Fault::Kill, a.kill_vision, from_s, duration - 3.0);
-    let (report, _) = run_and_report(cfg, &a.out, Mode::Demo, plan, &RunOptions::default())?;
+    let live = a.live.start(&cfg, false)?;
+    let options = RunOptions {
+        live: Some(live.live()),
+        ..RunOptions::default()
+    };
+    let result = run_and_report(cfg, &a.out, Mode::Demo, plan, &options);
+    live.stop();
+    let (report, _) = result?;
     Ok(exit_code(&report))
 }
 
@@ -67,13 +78,14 @@ pub fn up(a: UpArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = SystemConfig::load(a.config.as_deref())?;
     cfg.scenario.duration_s = f64::INFINITY;
     let out = a.out.unwrap_or_else(|| PathBuf::from(&cfg.logging.out_dir));
-    let (report, _) = run_and_report(
-        cfg,
-        &out,
-        Mode::Up,
-        FaultPlan::default(),
-        &RunOptions::default(),
-    )?;
+    let live = a.live.start(&cfg, true)?;
+    let options = RunOptions {
+        live: Some(live.live()),
+        ..RunOptions::default()
+    };
+    let result = run_and_report(cfg, &out, Mode::Up, FaultPlan::default(), &options);
+    live.stop();
+    let (report, _) = result?;
     Ok(exit_code(&report))
 }
 

@@ -7,6 +7,7 @@ pub mod demo;
 pub mod design;
 pub mod jitter;
 pub mod link;
+pub mod live;
 pub mod ops;
 pub mod pose;
 pub mod report;

@@ -68,6 +68,8 @@ pub struct SoakArgs {
     /// ALTER going through a host that stalls (the misses are still counted and judged).
     #[arg(long, allow_hyphen_values = true)]
     pub sim_arg: Vec<String>,
+    #[command(flatten)]
+    pub live: super::live::LiveArgs,
 }
 
 /// The run's tick period, for turning times into ALTER ticks.
@@ -131,10 +133,14 @@ pub fn run(a: SoakArgs) -> anyhow::Result<ExitCode> {
         duplicate_per_message: a.duplicate,
         forced_naks: sim.nak_at.len() as u64,
     };
+    let live = a.live.start(&cfg, false)?;
     let options = RunOptions {
         memory_every_s: MEMORY_EVERY_S,
+        live: Some(live.live()),
     };
-    let (report, run) = run_and_report(cfg, &a.out, Mode::Demo, plan.clone(), &options)?;
+    let result = run_and_report(cfg, &a.out, Mode::Demo, plan.clone(), &options);
+    live.stop();
+    let (report, run) = result?;
     let checks = checks::all(&run, &report, &plan, MEMORY_WARMUP_S.min(duration / 4.0))?;
     let pass = checks.iter().all(|c| c.pass);
     println!("servo soak: {}", if pass { "PASS" } else { "FAIL" });

@@ -1,0 +1,49 @@
+//! The options `servo up`, `servo demo` and `servo soak` share for watching a run: the live
+//! page (`--view [ADDR]`, `--no-view`) and the recording (`--record FILE.mcap`), started beside
+//! the supervisor's loop in the same process (`servo_view`).
+
+use std::net::SocketAddr;
+
+use anyhow::Context;
+use clap::Args;
+use servo_config::SystemConfig;
+
+#[derive(Debug, Clone, Args)]
+pub struct LiveArgs {
+    /// Serve the live page on ADDR (`127.0.0.1:0`: a free port), or on `view.addr` when no ADDR
+    /// is given. `servo up` serves it by default.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "")]
+    pub view: Option<String>,
+    /// No live page.
+    #[arg(long, conflicts_with = "view")]
+    pub no_view: bool,
+}
+
+impl LiveArgs {
+    /// Where the page is served: `None` when it is off. `on_by_default`: `servo up`.
+    pub fn address(
+        &self,
+        cfg: &SystemConfig,
+        on_by_default: bool,
+    ) -> anyhow::Result<Option<SocketAddr>> {
+        let text = match (&self.view, self.no_view) {
+            (_, true) => return Ok(None),
+            (Some(a), _) if !a.is_empty() => a.clone(),
+            (Some(_), _) => cfg.view.addr.clone(),
+            (None, _) if on_by_default => cfg.view.addr.clone(),
+            (None, _) => return Ok(None),
+        };
+        text.parse().map(Some).with_context(|| {
+            format!("--view: expected IP:PORT (127.0.0.1:8080, 127.0.0.1:0), got {text:?}")
+        })
+    }
+
+    /// Starts what this run shows.
+    pub fn start(
+        &self,
+        cfg: &SystemConfig,
+        on_by_default: bool,
+    ) -> anyhow::Result<servo_view::Running> {
+        servo_view::start(cfg, self.address(cfg, on_by_default)?, Vec::new())
+    }
+}
