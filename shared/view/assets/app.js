@@ -97,6 +97,7 @@ function onState(s) {
   ]);
   const c = s.counters, l = s.link;
   rows("counters", "", [
+    ["pages open on this server", s.pages],
     ["ALTER ticks seen", c.ticks], ["missed replies", c.missed_replies],
     ["late reply now", l.late_now ? "yes" : "no"],
     ["simulated VAL II: ALTER on", l.sim_alter_on === null ? "- (real VAL II)" : (l.sim_alter_on ? "yes" : "no")],

@@ -8,14 +8,19 @@
 //! - [`frame`], [`state`]: what a frame and a state message hold.
 //! - [`server`]: HTTP and WebSocket (axum), the buttons through the command channel.
 //! - [`access`]: loopback by default, the token off loopback and for every button.
+//! - [`record`], [`foxglove`]: `--record FILE.mcap`, for Foxglove or Lichtblick;
+//!   [`summary`]: `servo report FILE.mcap`.
 //!
 //! A failed bind is a warning: the run goes on without its page.
 
 pub mod access;
+pub mod foxglove;
 pub mod frame;
 pub mod page_sink;
+pub mod record;
 pub mod server;
 pub mod state;
+pub mod summary;
 pub mod tap;
 
 use std::{

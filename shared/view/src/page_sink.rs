@@ -46,6 +46,8 @@ pub struct Hub {
     pub series: Mutex<Series>,
     pub last_state: Mutex<Option<Arc<str>>>,
     pub last_frame: Mutex<Option<FrameOut>>,
+    /// Pages connected now.
+    pub pages: std::sync::atomic::AtomicU32,
 }
 
 impl Hub {
@@ -55,6 +57,7 @@ impl Hub {
             series: Mutex::new(Series::default()),
             last_state: Mutex::new(None),
             last_frame: Mutex::new(None),
+            pages: std::sync::atomic::AtomicU32::new(0),
         })
     }
 
@@ -250,6 +253,7 @@ impl PageSink {
         State {
             kind: "state",
             t_s: st.t_s,
+            pages: self.hub.pages.load(std::sync::atomic::Ordering::Relaxed),
             system: self.setup.system.clone(),
             alter_running: alter == "running",
             alter,

@@ -6,7 +6,7 @@
 
 use std::{
     net::SocketAddr,
-    sync::{Arc, mpsc},
+    sync::{Arc, atomic::Ordering, mpsc},
     time::Duration,
 };
 
@@ -201,7 +201,24 @@ async fn ws(State(app): State<App>, headers: HeaderMap, up: WebSocketUpgrade) ->
     up.on_upgrade(move |socket| client(socket, app))
 }
 
+/// Counts a page while it is connected.
+struct Connected(Arc<Hub>);
+
+impl Connected {
+    fn new(hub: &Arc<Hub>) -> Self {
+        hub.pages.fetch_add(1, Ordering::Relaxed);
+        Self(hub.clone())
+    }
+}
+
+impl Drop for Connected {
+    fn drop(&mut self) {
+        self.0.pages.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
 async fn client(mut socket: WebSocket, app: App) {
+    let _counted = Connected::new(&app.hub);
     let mut rx = app.hub.tx.subscribe();
     let mut shutdown = app.shutdown.clone();
     let first = [

@@ -163,6 +163,8 @@ pub struct Newest {
 pub struct State {
     pub kind: &'static str,
     pub t_s: f64,
+    /// Pages connected to the server now.
+    pub pages: u32,
     pub system: String,
     /// `running`, `not started`, or `ended: why`.
     pub alter: String,

@@ -2,7 +2,7 @@
 //! page (`--view [ADDR]`, `--no-view`) and the recording (`--record FILE.mcap`), started beside
 //! the supervisor's loop in the same process (`servo_view`).
 
-use std::net::SocketAddr;
+use std::{net::SocketAddr, path::PathBuf};
 
 use anyhow::Context;
 use clap::Args;
@@ -17,6 +17,10 @@ pub struct LiveArgs {
     /// No live page.
     #[arg(long, conflicts_with = "view")]
     pub no_view: bool,
+    /// Record the run as MCAP (camera JPEGs at `record.image_rate_hz`, poses, dots, telemetry)
+    /// for Foxglove or Lichtblick; `servo report FILE.mcap` sums it up.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 impl LiveArgs {
@@ -44,6 +48,15 @@ impl LiveArgs {
         cfg: &SystemConfig,
         on_by_default: bool,
     ) -> anyhow::Result<servo_view::Running> {
-        servo_view::start(cfg, self.address(cfg, on_by_default)?, Vec::new())
+        let mut sinks: Vec<Box<dyn servo_view::tap::Sink>> = Vec::new();
+        if let Some(path) = &self.record {
+            let r = &cfg.record;
+            sinks.push(Box::new(servo_view::record::Recorder::create(
+                path,
+                r.image_rate_hz,
+                r.jpeg_quality,
+            )?));
+        }
+        servo_view::start(cfg, self.address(cfg, on_by_default)?, sinks)
     }
 }

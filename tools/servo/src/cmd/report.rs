@@ -1,5 +1,6 @@
 //! `servo report FILE.hlog...`: reads HdrHistogram interval logs (ours or any HdrHistogram
 //! tool's), prints a percentile table per log and over time, `--json` one object per log,
+//! (`servo report FILE.mcap`: a recording's channels, `servo_view::summary`),
 //! `--hgrm` HdrHistogram's `.hgrm` percentile distribution, `--plot` the percentile curves of
 //! all logs in one picture. Values are in each log's own units unless `--unit-ratio` divides
 //! them.
@@ -17,7 +18,7 @@ use servo_latency::{IntervalLog, read_log};
 
 #[derive(Debug, Args)]
 pub struct ReportArgs {
-    /// Interval logs to read.
+    /// Interval logs to read (or recordings, FILE.mcap, to sum up).
     #[arg(required = true, value_name = "FILE.hlog")]
     pub logs: Vec<PathBuf>,
     /// One JSON object per log and line: file, count, min, p50, p99, p999, max (over all its
@@ -60,6 +61,21 @@ pub fn run(args: ReportArgs) -> anyhow::Result<ExitCode> {
             "--unit-ratio {}: expected a positive number",
             args.unit_ratio
         );
+    }
+    if args
+        .logs
+        .iter()
+        .all(|p| p.extension().is_some_and(|e| e == "mcap"))
+    {
+        for p in &args.logs {
+            let s = servo_view::summary::read(p)?;
+            if args.json {
+                println!("{}", serde_json::to_string(&s)?);
+            } else {
+                print!("{s}");
+            }
+        }
+        return Ok(ExitCode::SUCCESS);
     }
     let mut loaded = Vec::with_capacity(args.logs.len());
     for path in &args.logs {
