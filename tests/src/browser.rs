@@ -83,6 +83,7 @@ struct Screenshot {
 #[derive(Debug, Clone)]
 pub struct Page {
     session: String,
+    target: String,
 }
 
 impl std::fmt::Debug for Browser {
@@ -190,7 +191,17 @@ impl Browser {
             .expect("attached to the page");
         Page {
             session: a.session_id,
+            target: c.target_id,
         }
+    }
+
+    /// Closes `page`.
+    pub fn close(&mut self, page: Page) {
+        let _: Result<serde_json::Value, _> = self.call(
+            None,
+            "Target.closeTarget",
+            json!({ "targetId": page.target }),
+        );
     }
 
     /// Evaluates `expression` in `page`; its value (JSON) read as `T`.

@@ -50,6 +50,9 @@ pub struct Observed {
     pub vision_processing_ns: Vec<u64>,
     /// Ground-truth rows: t, true C_H_O (t, r), the gripper pose rendered from (t, r).
     pub truth_rows: Vec<[f64; 13]>,
+    /// The newest measured pose error from telemetry (mm, degrees): what control sees, with a
+    /// real camera too.
+    pub measured_error: Option<(f64, f64)>,
 }
 
 pub struct Monitor {
@@ -119,6 +122,13 @@ impl Monitor {
             self.seen
                 .recent_reply_ns
                 .push(s.reply_ns.saturating_sub(s.request_ns));
+            let e = s.error;
+            self.seen.measured_error = Some((
+                (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt() * 1e3,
+                (e[3] * e[3] + e[4] * e[4] + e[5] * e[5])
+                    .sqrt()
+                    .to_degrees(),
+            ));
             self.seen.holding_now = s.flags & telemetry_flags::HOLDING != 0;
             self.seen.armed_now = s.flags & telemetry_flags::ARMED != 0;
             if self.seen.holding_now {
@@ -182,15 +192,21 @@ impl Monitor {
         let r = std::mem::take(&mut self.seen.recent_reply_ns);
         let p99 = percentiles_us(&r).and_then(|l| l.p99).unwrap_or(0.0) * 1e-3;
         let poses = std::mem::take(&mut self.seen.recent_poses);
-        let err = self.seen.errors.last().copied().unwrap_or(ErrorSample {
-            t_s,
-            mm: 0.0,
-            deg: 0.0,
-        });
+        let error = error_field(self.seen.errors.last(), self.seen.measured_error);
         format!(
-            "t={t_s:6.1}s tick={:6} poses={poses:3}/s error={:6.2} mm {:5.2} deg reply_p99={p99:.3} ms missed={missed}",
-            self.seen.last_tick, err.mm, err.deg
+            "t={t_s:6.1}s tick={:6} poses={poses:3}/s {error} reply_p99={p99:.3} ms missed={missed}",
+            self.seen.last_tick
         )
+    }
+}
+
+/// The progress line's error: the true one where the synthetic camera publishes its ground
+/// truth; otherwise (a real camera) the measured one from telemetry, labelled as such.
+pub fn error_field(truth: Option<&ErrorSample>, measured: Option<(f64, f64)>) -> String {
+    match (truth, measured) {
+        (Some(e), _) => format!("error={:6.2} mm {:5.2} deg", e.mm, e.deg),
+        (None, Some((mm, deg))) => format!("measured_error={mm:6.2} mm {deg:5.2} deg"),
+        (None, None) => "error=     - mm     - deg".to_string(),
     }
 }
 
@@ -231,4 +247,30 @@ pub fn tracking_stats(errors: &[ErrorSample], from_s: f64) -> (usize, f64, f64, 
         rms(|e| e.deg),
         max(|e| e.deg),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn without_ground_truth_the_line_shows_the_measured_error_labelled() {
+        let truth = ErrorSample {
+            t_s: 1.0,
+            mm: 1.5,
+            deg: 0.25,
+        };
+        assert_eq!(
+            error_field(Some(&truth), Some((9.0, 9.0))),
+            "error=  1.50 mm  0.25 deg"
+        );
+        assert_eq!(
+            error_field(None, Some((2.0, 0.5))),
+            "measured_error=  2.00 mm  0.50 deg"
+        );
+        assert!(
+            error_field(None, None).contains('-'),
+            "no figure is not 0 mm"
+        );
+    }
 }

@@ -1,0 +1,141 @@
+//! A measurement, not run by default: what open live pages cost the real-time loop. `servo
+//! demo --view 127.0.0.1:0` runs `VIEW_LOAD_RUNS` times (default 6) for `VIEW_LOAD_SECONDS`
+//! (default 30), alternately with no page and with three pages open in one headless Chromium
+//! (started before the first run, idle in the runs without pages), and prints the reply
+//! percentiles of each run from its report.json; then checks the target: the median p99
+//! with three pages within 20 % of the median p99 with none. Run it with
+//! `cargo test --release -p servo-integration --test view_load -- --ignored --nocapture`.
+
+use std::{
+    io::{BufRead, BufReader},
+    process::{Command, Stdio},
+    sync::mpsc,
+    time::Duration,
+};
+
+use serde::Deserialize;
+use servo_integration::{
+    ONE_AT_A_TIME, binary,
+    browser::{Browser, chromium, http},
+    config_file, report, tolerant_miss_policy, wait_for,
+};
+
+/// The part of the page server's state this reads.
+#[derive(Debug, Deserialize)]
+struct Pages {
+    pages: u32,
+}
+
+fn env(name: &str, default: u32) -> u32 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+#[ignore = "a measurement of several minutes: run it with --ignored"]
+fn reply_p99_with_three_pages_open_and_without() {
+    let Some(bin) = chromium() else {
+        eprintln!("SKIPPED: chromium is not installed (tools/setup.sh installs it)");
+        return;
+    };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (runs, seconds) = (env("VIEW_LOAD_RUNS", 6), env("VIEW_LOAD_SECONDS", 30));
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_file(dir.path(), "load", tolerant_miss_policy);
+    let mut b = Browser::start(bin);
+    let mut rows: Vec<(u32, f64, f64, f64, u64)> = Vec::new();
+    for i in 0..runs {
+        let pages = if i % 2 == 1 { 3 } else { 0 };
+        let out = dir.path().join(format!("run{i}"));
+        let mut child = Command::new(binary("servo"))
+            .args([
+                "demo",
+                "--duration",
+                &seconds.to_string(),
+                "--view",
+                "127.0.0.1:0",
+            ])
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let (tx, rx) = mpsc::channel();
+        let stderr = child.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if let Some(rest) = line.strip_prefix("servo: live view on ") {
+                    let _ = tx.send(rest.split_whitespace().next().unwrap_or("").to_string());
+                }
+            }
+        });
+        let url = rx.recv_timeout(Duration::from_secs(60)).expect("a URL");
+        let addr = url
+            .trim_start_matches("http://")
+            .split('/')
+            .next()
+            .unwrap()
+            .to_string();
+        let opened: Vec<_> = (0..pages).map(|_| b.open(&url)).collect();
+        if pages > 0 {
+            assert!(
+                wait_for(Duration::from_secs(60), || {
+                    let (code, body) = http(&addr, "GET", "/api/state", &[]);
+                    code == 200
+                        && serde_json::from_str::<Pages>(&body).is_ok_and(|p| p.pages == pages)
+                }),
+                "{pages} pages did not connect"
+            );
+        }
+        let status = child.wait().unwrap();
+        assert!(status.success(), "run {i}: {status}");
+        for p in opened {
+            b.close(p);
+        }
+        let r = report(&out);
+        let rep = r.latency_us.reply;
+        let why = r
+            .misses_by_cause()
+            .map(|c| {
+                format!(
+                    "host {} transport {} simulator {} link {} unexplained {}",
+                    c.host_late, c.transport_late, c.simulator_late, c.link_error, c.unexplained
+                )
+            })
+            .unwrap_or_default();
+        let row = (
+            pages,
+            rep.p50.unwrap_or(f64::NAN),
+            rep.p99.unwrap_or(f64::NAN),
+            rep.max.unwrap_or(f64::NAN),
+            r.missed_replies.unwrap_or(0),
+        );
+        eprintln!(
+            "run {}: pages {} | reply p50 {:.1} us p99 {:.1} us max {:.1} us | missed {} ({why})",
+            i + 1,
+            row.0,
+            row.1,
+            row.2,
+            row.3,
+            row.4
+        );
+        rows.push(row);
+    }
+    let p99 = |n: u32| median(rows.iter().filter(|r| r.0 == n).map(|r| r.2).collect());
+    let (none, three) = (p99(0), p99(3));
+    eprintln!(
+        "median reply p99: {none:.1} us with no page, {three:.1} us with three ({:+.1} %)",
+        (three / none - 1.0) * 100.0
+    );
+    assert!(three <= none * 1.2, "{three:.1} us against {none:.1} us");
+}
