@@ -1,15 +1,53 @@
 //! The pictures of a run: tracking error against time, the latency percentile curves of the
-//! run's histogram logs, and the latency budget against the ALTER tick.
+//! run's histogram logs, and the latency budget against the ALTER tick; and the font every
+//! picture of `servo` draws its text with ([`fonts`]).
 
-use std::path::Path;
+use std::{path::Path, sync::OnceLock};
 
 use plotters::prelude::*;
 
 use servo_supervisor::monitor::ErrorSample;
 
+/// Where the plots' font is looked for when fontconfig does not name one (Debian's
+/// fonts-dejavu-core, which tools/setup.sh installs).
+const FONT_FILES: [(&str, &str); 2] = [
+    (
+        "DejaVuSans.ttf",
+        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    ),
+    (
+        "DejaVuSans-Bold.ttf",
+        "/usr/share/fonts/truetype/dejavu/DejaVuSans-Bold.ttf",
+    ),
+];
+
+/// Registers the plots' font ("sans-serif": DejaVu Sans, regular and bold) with plotters, once.
+/// Every function that draws calls it first; a missing font is an error naming the files.
+pub fn fonts() -> anyhow::Result<()> {
+    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
+    DONE.get_or_init(|| {
+        let load = |path: &str| -> Result<&'static [u8], String> {
+            let bytes = std::fs::read(path).map_err(|e| {
+                format!("the plots' font {path}: {e} (install fonts-dejavu-core: tools/setup.sh)")
+            })?;
+            Ok(Box::leak(bytes.into_boxed_slice()))
+        };
+        let regular = load(FONT_FILES[0].1)?;
+        let bold = load(FONT_FILES[1].1).unwrap_or(regular);
+        for (style, bytes) in [(FontStyle::Normal, regular), (FontStyle::Bold, bold)] {
+            plotters::style::register_font("sans-serif", style, bytes)
+                .map_err(|_| format!("{}: not a font plotters can read", FONT_FILES[0].1))?;
+        }
+        Ok(())
+    })
+    .clone()
+    .map_err(anyhow::Error::msg)
+}
+
 /// `tracking.png`: translation (mm) and rotation (degrees) error of the true relative pose
 /// against the desired one.
 pub fn tracking(path: &Path, errors: &[ErrorSample], marks: &[(f64, &str)]) -> anyhow::Result<()> {
+    fonts()?;
     let root = BitMapBackend::new(path, (1200, 700)).into_drawing_area();
     root.fill(&WHITE)?;
     let (top, bottom) = root.split_vertically(350);
@@ -132,6 +170,7 @@ pub fn budget(
     tick_ms: f64,
     deadline_ms: f64,
 ) -> anyhow::Result<()> {
+    fonts()?;
     let (width, label_w) = (1400u32, 330u32);
     let height = 120 + 46 * bars.len().max(1) as u32;
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
@@ -210,5 +249,66 @@ fn fmt_ms(v: f64) -> String {
         format!("{v:.2}")
     } else {
         format!("{v:.3}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Dark pixels of `text` drawn at 20 px in the plots' font.
+    fn ink(text: &str) -> usize {
+        fonts().unwrap();
+        let (w, h) = (1000u32, 40u32);
+        let mut buf = vec![255u8; (w * h * 3) as usize];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            root.draw(&Text::new(text, (10, 5), ("sans-serif", 20)))
+                .unwrap();
+            root.present().unwrap();
+        }
+        buf.chunks(3).filter(|p| p[0] < 128).count()
+    }
+
+    /// Every character of every label of the pictures leaves ink of its own: the label drawn
+    /// with it blanked has clearly less (a dropped "j" made "object" read "ob ect").
+    #[test]
+    fn every_character_of_every_label_is_drawn() {
+        let mut labels: Vec<String> = [
+            "object moves",
+            "step",
+            "translation error",
+            "rotation error",
+            "mm",
+            "deg",
+            "run time (s)",
+            "latency budget of one ALTER tick (p50 solid, p99 light) from report.json",
+            "tick 28 ms",
+            "deadline",
+            "percentile",
+            "latency (us)",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        labels.extend(
+            servo_report::LatencyMetric::ALL
+                .iter()
+                .map(|m| m.name().to_string()),
+        );
+        labels.extend(('a'..='z').chain('A'..='Z').map(|c| c.to_string()));
+        for label in &labels {
+            let full = ink(label);
+            for (i, c) in label.char_indices().filter(|(_, c)| c.is_alphanumeric()) {
+                let mut blanked = label.clone();
+                blanked.replace_range(i..i + c.len_utf8(), " ");
+                let without = ink(&blanked);
+                assert!(
+                    full >= without + 8,
+                    "{c:?} of {label:?} leaves {} pixels of ink",
+                    full.saturating_sub(without)
+                );
+            }
+        }
     }
 }

@@ -281,6 +281,7 @@ fn draw(path: &Path, curves: &[(String, &Histogram<u64>)], ratio: f64) -> anyhow
         .and_then(|e| e.to_str())
         .unwrap_or("")
         .to_ascii_lowercase();
+    crate::plots::fonts()?;
     let size = (1000, 600);
     match ext.as_str() {
         "png" => {

@@ -127,6 +127,7 @@ pub(super) fn plot(
     sc: Scenario,
     runs: &[(ControllerKind, RunOutput)],
 ) -> anyhow::Result<()> {
+    crate::plots::fonts()?;
     let ps = panels(sc, runs);
     let size = (1100, if ps.len() > 1 { 800 } else { 500 });
     match path.extension().and_then(|e| e.to_str()) {
