@@ -5,6 +5,7 @@
 use base64::Engine;
 use serde::Serialize;
 use serde_json::{Value, json};
+use servo_messages::telemetry_flags as tf;
 
 /// A time as Foxglove writes it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -131,6 +132,56 @@ pub struct ImageAnnotations {
     pub circles: Vec<CircleAnnotation>,
     pub points: Vec<Value>,
     pub texts: Vec<TextAnnotation>,
+}
+
+/// One tick of control, as recorded.
+#[derive(Debug, Serialize)]
+pub struct TelemetryRecord {
+    pub tick: u64,
+    pub request_ns: u64,
+    pub reply_ns: u64,
+    pub reply_us: f64,
+    pub pose_age_ms: Option<f64>,
+    pub error_m_rad: [f64; 6],
+    pub correction_m_rad: [f64; 6],
+    pub flags: Vec<&'static str>,
+    pub poses_used: u32,
+}
+
+#[derive(Debug, Serialize)]
+pub struct PoseRecord {
+    pub frame_sequence: u64,
+    pub capture_ns: u64,
+    pub status: &'static str,
+    pub dots_used: u32,
+    pub reprojection_rms_px: f64,
+    pub capture_to_publish_ms: f64,
+}
+
+#[derive(Debug, Default, Clone, Copy, Serialize)]
+pub struct LinkRecord {
+    pub ticks: u64,
+    pub missed_replies: u64,
+    pub late_now: bool,
+    pub sim_alter_on: Option<bool>,
+    pub sim_consecutive_misses: Option<u32>,
+}
+
+/// The names of a tick's telemetry flags.
+pub fn flag_names(f: u32) -> Vec<&'static str> {
+    [
+        (tf::NEW_POSE, "new_pose"),
+        (tf::HOLDING, "hold"),
+        (tf::CLIPPED, "clip"),
+        (tf::OUTLIER, "outlier"),
+        (tf::LATE, "late"),
+        (tf::ARMED, "armed"),
+        (tf::ARM_LIMIT, "arm_limit"),
+    ]
+    .into_iter()
+    .filter(|(bit, _)| f & bit != 0)
+    .map(|(_, n)| n)
+    .collect()
 }
 
 fn time_schema() -> Value {

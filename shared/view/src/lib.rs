@@ -6,6 +6,7 @@
 //! - [`tap`]: the reading thread and the [`tap::Sink`]s it feeds.
 //! - [`page_sink`]: the page's sink: frames with their overlay, the state ten times a second.
 //! - [`frame`], [`state`]: what a frame and a state message hold.
+//! - [`hub`]: what the tap thread and the server share.
 //! - [`server`]: HTTP and WebSocket (axum), the buttons through the command channel.
 //! - [`access`]: loopback by default, the token off loopback and for every button.
 //! - [`record`], [`foxglove`]: `--record FILE.mcap`, for Foxglove or Lichtblick;
@@ -16,6 +17,7 @@
 pub mod access;
 pub mod foxglove;
 pub mod frame;
+pub mod hub;
 pub mod page_sink;
 pub mod record;
 pub mod server;
@@ -40,7 +42,8 @@ use servo_supervisor::LiveStatus;
 
 use crate::{
     access::Access,
-    page_sink::{Hub, PageSetup, PageSink},
+    hub::Hub,
+    page_sink::{PageSetup, PageSink},
     server::Server,
     state::Limits,
 };

@@ -2,12 +2,10 @@
 //! with its overlay about 15 times a second, the state ten times a second) and keeps what a page
 //! opened late starts from. Runs on the tap thread; the server only forwards.
 
-use std::{
-    collections::VecDeque,
-    sync::{Arc, Mutex},
-};
+use std::{collections::VecDeque, sync::Arc};
 
 use axum::body::Bytes;
+
 use servo_messages::{
     ControlTelemetryV1, DotsV1, FrameHeaderV1, PoseSampleV1, RobotStateV1, TruthV1, pose_status,
     telemetry_flags as tf,
@@ -15,62 +13,13 @@ use servo_messages::{
 use servo_models::CameraModel;
 use servo_scenario::Scenario;
 use servo_supervisor::{LiveStatus, SystemStatus};
-use tokio::sync::broadcast;
 
 use crate::{
     frame::{Gray, Overlay, project_axes},
-    state::{Counters, History, Limits, Link, Newest, Point, Series, State, Window},
+    hub::{FrameOut, Hub, Outgoing},
+    state::{Counters, Limits, Link, Newest, Point, State, Window},
     tap::Sink,
 };
-
-/// One encoded frame and what is drawn over it.
-#[derive(Debug, Clone)]
-pub struct FrameOut {
-    pub capture_ns: u64,
-    /// The overlay, JSON.
-    pub meta: Arc<str>,
-    pub jpeg: Bytes,
-}
-
-/// What every page gets.
-#[derive(Debug, Clone)]
-pub enum Outgoing {
-    Text(Arc<str>),
-    Frame(FrameOut),
-}
-
-/// Shared between the tap thread and the server.
-#[derive(Debug)]
-pub struct Hub {
-    pub tx: broadcast::Sender<Outgoing>,
-    pub series: Mutex<Series>,
-    pub last_state: Mutex<Option<Arc<str>>>,
-    pub last_frame: Mutex<Option<FrameOut>>,
-    /// Pages connected now.
-    pub pages: std::sync::atomic::AtomicU32,
-}
-
-impl Hub {
-    pub fn new() -> Arc<Self> {
-        Arc::new(Self {
-            tx: broadcast::channel(64).0,
-            series: Mutex::new(Series::default()),
-            last_state: Mutex::new(None),
-            last_frame: Mutex::new(None),
-            pages: std::sync::atomic::AtomicU32::new(0),
-        })
-    }
-
-    /// The first message of a page that opens now.
-    pub fn history(&self) -> String {
-        let points = self.series.lock().map(|s| s.all()).unwrap_or_default();
-        serde_json::to_string(&History {
-            kind: "history",
-            points,
-        })
-        .unwrap_or_default()
-    }
-}
 
 /// How the page sink is set up.
 #[derive(Debug, Clone)]

@@ -31,8 +31,8 @@ use servo_messages::{
 
 use crate::{
     foxglove::{
-        CircleAnnotation, Color, CompressedImage, FrameTransform, ImageAnnotations, Point2,
-        TextAnnotation, Time,
+        CircleAnnotation, Color, CompressedImage, FrameTransform, ImageAnnotations, LinkRecord,
+        Point2, PoseRecord, TelemetryRecord, TextAnnotation, Time, flag_names,
     },
     frame::Gray,
     tap::Sink,
@@ -62,39 +62,6 @@ const TOPICS: [(Topic, &str, &str); 7] = [
     (Topic::Pose, "/vision/pose", "servo.PoseSample"),
     (Topic::Link, "/link/counters", "servo.LinkCounters"),
 ];
-
-/// One tick of control, as recorded.
-#[derive(Debug, Serialize)]
-struct TelemetryRecord {
-    tick: u64,
-    request_ns: u64,
-    reply_ns: u64,
-    reply_us: f64,
-    pose_age_ms: Option<f64>,
-    error_m_rad: [f64; 6],
-    correction_m_rad: [f64; 6],
-    flags: Vec<&'static str>,
-    poses_used: u32,
-}
-
-#[derive(Debug, Serialize)]
-struct PoseRecord {
-    frame_sequence: u64,
-    capture_ns: u64,
-    status: &'static str,
-    dots_used: u32,
-    reprojection_rms_px: f64,
-    capture_to_publish_ms: f64,
-}
-
-#[derive(Debug, Default, Clone, Copy, Serialize)]
-struct LinkRecord {
-    ticks: u64,
-    missed_replies: u64,
-    late_now: bool,
-    sim_alter_on: Option<bool>,
-    sim_consecutive_misses: Option<u32>,
-}
 
 /// The recorder: a [`Sink`] of the tap.
 pub struct Recorder {
@@ -261,22 +228,6 @@ impl Recorder {
         };
         self.write(Topic::Dots, capture_ns, &a);
     }
-}
-
-fn flag_names(f: u32) -> Vec<&'static str> {
-    [
-        (tf::NEW_POSE, "new_pose"),
-        (tf::HOLDING, "hold"),
-        (tf::CLIPPED, "clip"),
-        (tf::OUTLIER, "outlier"),
-        (tf::LATE, "late"),
-        (tf::ARMED, "armed"),
-        (tf::ARM_LIMIT, "arm_limit"),
-    ]
-    .into_iter()
-    .filter(|(bit, _)| f & bit != 0)
-    .map(|(_, n)| n)
-    .collect()
 }
 
 const YELLOW: Color = Color {

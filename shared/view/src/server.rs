@@ -28,7 +28,7 @@ use tokio::sync::{broadcast::error::RecvError, watch};
 
 use crate::{
     access::{Access, Need, TOKEN_HEADER},
-    page_sink::{FrameOut, Hub, Outgoing},
+    hub::{FrameOut, Hub, Outgoing},
 };
 
 const INDEX: &str = include_str!("../assets/index.html");
