@@ -181,3 +181,30 @@ fn a_renamed_key_still_works_and_both_names_are_refused() {
     );
     assert_eq!(keys_of(&both), ["logging.telemetry"]);
 }
+
+#[test]
+fn the_live_page_and_the_recording_are_checked_key_by_key() {
+    let cfg = SystemConfig::embedded();
+    assert_eq!(cfg.view.addr, "127.0.0.1:8080");
+    assert!(cfg.view.token.is_empty(), "generated per run by default");
+    assert_eq!(cfg.record.image_rate_hz, 20.0);
+    assert_eq!(
+        keys_of(&replace(
+            "addr = \"127.0.0.1:8080\"",
+            "addr = \"localhost:80\""
+        )),
+        vec!["view.addr"]
+    );
+    assert_eq!(
+        keys_of(&replace("token = \"\"", "token = \"short\"")),
+        vec!["view.token"]
+    );
+    assert_eq!(
+        keys_of(&replace("image_rate_hz = 20.0", "image_rate_hz = 0.0")),
+        vec!["record.image_rate_hz"]
+    );
+    assert_eq!(
+        keys_of(&replace("jpeg_quality = 80", "jpeg_quality = 101")),
+        vec!["record.jpeg_quality"]
+    );
+}

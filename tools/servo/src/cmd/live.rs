@@ -60,3 +60,42 @@ impl LiveArgs {
         servo_view::start(cfg, self.address(cfg, on_by_default)?, sinks)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(view: Option<&str>, no_view: bool) -> LiveArgs {
+        LiveArgs {
+            view: view.map(str::to_string),
+            no_view,
+            record: None,
+        }
+    }
+
+    #[test]
+    fn the_page_is_on_for_up_and_asked_for_elsewhere() {
+        let cfg = SystemConfig::embedded();
+        let default: SocketAddr = "127.0.0.1:8080".parse().unwrap();
+        assert_eq!(
+            args(None, false).address(&cfg, true).unwrap(),
+            Some(default)
+        );
+        assert_eq!(args(None, false).address(&cfg, false).unwrap(), None);
+        assert_eq!(args(None, true).address(&cfg, true).unwrap(), None);
+        assert_eq!(
+            args(Some(""), false).address(&cfg, false).unwrap(),
+            Some(default)
+        );
+        assert_eq!(
+            args(Some("127.0.0.1:0"), false)
+                .address(&cfg, false)
+                .unwrap(),
+            Some("127.0.0.1:0".parse().unwrap())
+        );
+        let e = args(Some("nowhere"), false)
+            .address(&cfg, false)
+            .unwrap_err();
+        assert!(e.to_string().contains("--view"), "{e}");
+    }
+}
