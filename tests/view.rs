@@ -44,8 +44,20 @@ fn page_view(b: &mut Browser, p: &servo_integration::browser::Page) -> Option<Pa
     b.eval(p, "window.servoView")
 }
 
+/// A run that a failing test does not leave behind.
+struct Run(Child);
+
+impl Drop for Run {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
 /// `servo demo` with the page on `view`, and the URL it printed.
-fn demo(cfg: &Path, out: &Path, view: &str, seconds: u32) -> (Child, String) {
+fn demo(cfg: &Path, out: &Path, view: &str, seconds: u32) -> (Run, String) {
     let mut child = Command::new(binary("servo"))
         .args([
             "demo",
@@ -75,7 +87,7 @@ fn demo(cfg: &Path, out: &Path, view: &str, seconds: u32) -> (Child, String) {
     let url = rx
         .recv_timeout(Duration::from_secs(60))
         .expect("servo demo printed no live view URL within 60 s");
-    (child, url)
+    (Run(child), url)
 }
 
 fn status(cfg: &Path) -> Option<SystemStatus> {
@@ -103,14 +115,13 @@ fn split(url: &str) -> (String, String) {
     (addr.to_string(), query.to_string())
 }
 
-fn wait_exit(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+fn wait_exit(run: &mut Run, limit: Duration) -> std::process::ExitStatus {
     let until = Instant::now() + limit;
     loop {
-        if let Some(s) = child.try_wait().unwrap() {
+        if let Some(s) = run.0.try_wait().unwrap() {
             return s;
         }
         if Instant::now() > until {
-            let _ = child.kill();
             panic!("servo demo did not end within {limit:?}");
         }
         std::thread::park_timeout(Duration::from_millis(100));
