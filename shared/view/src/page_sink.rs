@@ -176,6 +176,7 @@ impl PageSink {
             (Some(why), _, _) => format!("ended: {why}"),
             (None, true, _) => "running".into(),
             (None, false, 0) if snap.epoch_ns == 0 || control_up => "not started".into(),
+            (None, false, 0) => "not started: control is not running".into(),
             (None, false, _) if self.link.sim_alter_on == Some(false) => {
                 "ended: the simulated VAL II ended ALTER".into()
             }
