@@ -35,8 +35,8 @@ use iceoryx2::{
 use iceoryx2::service::port_factory::request_response;
 
 use crate::{
-    ArmReadingV1, ArmingV1, CommandReplyV1, CommandV1, ControlTelemetryV1, DotsV1,
-    FrameHeaderV1, PoseSampleV1, RobotStateV1, TruthV1,
+    ArmReadingV1, ArmingV1, CommandReplyV1, CommandV1, ControlTelemetryV1, DotsV1, FrameHeaderV1,
+    PoseSampleV1, RobotStateV1, TruthV1,
 };
 
 /// The leaf names of the services.
