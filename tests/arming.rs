@@ -79,10 +79,10 @@ fn disarmed_until_armed_then_faded_in_within_the_change_limit() {
             .sum::<f64>()
             .sqrt()
             .to_degrees();
-        // What telemetry holds is what was sent, in the wire's 0.01 mm and 0.01 degree counts:
-        // two ticks' rounding on top of the limit.
+        // What telemetry holds is what was sent, in the wire's counts: their rounding is kept
+        // inside the limit too.
         assert!(
-            dt <= max_mm + 0.02 && dw <= max_deg + 0.02,
+            dt <= max_mm + 1e-6 && dw <= max_deg + 1e-6,
             "tick {}: the correction changed by {dt:.4} mm / {dw:.4} deg",
             pair[1].tick
         );

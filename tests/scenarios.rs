@@ -51,15 +51,15 @@ fn far_start_fades_in_within_the_change_limit() {
         let n = |a: [f64; 3], b: [f64; 3]| {
             ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
         };
-        // Two ticks' rounding to the wire's 0.01 mm and 0.01 degree counts on top.
+        // What was sent, in the wire's counts: their rounding is kept inside the limit too.
         assert!(
-            n(t0, t1) * 1e3 <= s.max_step_change_mm + 0.02,
+            n(t0, t1) * 1e3 <= s.max_step_change_mm + 1e-6,
             "tick {}: the translation changed {} mm",
             w[1].tick,
             n(t0, t1) * 1e3
         );
         assert!(
-            n(r0, r1).to_degrees() <= s.max_step_change_deg + 0.02,
+            n(r0, r1).to_degrees() <= s.max_step_change_deg + 1e-6,
             "tick {}: the rotation changed {} degrees",
             w[1].tick,
             n(r0, r1).to_degrees()

@@ -25,6 +25,19 @@ pub struct AlterWire {
     nominal: Transform,
     /// The set point the controller has been commanded so far.
     commanded: Transform,
+    /// The world motion the controller made of the last counts sent.
+    last_made: WorldCorrection,
+    /// The commanded set point before the last counts sent.
+    before_last: Option<Transform>,
+}
+
+/// The bounds the counts sent must keep, as the safety layer and the profile set them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepBounds {
+    pub max_step_m: f64,
+    pub max_step_rad: f64,
+    pub max_change_m: f64,
+    pub max_change_rad: f64,
 }
 
 fn parts(c: &Correction) -> (Vector3<f64>, Vector3<f64>) {
@@ -54,6 +67,8 @@ impl AlterWire {
             units: Units::from_profile(profile),
             nominal: *start,
             commanded: *start,
+            last_made: WorldCorrection::default(),
+            before_last: None,
         }
     }
 
@@ -92,36 +107,71 @@ impl AlterWire {
     /// controller makes of them; the commanded set point moves by it.
     pub fn sent(&mut self, counts: &[i16; 6]) -> WorldCorrection {
         let (made, next) = self.made(counts);
+        self.before_last = Some(self.commanded);
         self.commanded = next;
+        self.last_made = made;
         made
     }
 
+    /// The controller said the last reply missed its cycle: with the profile's `hold` policy it
+    /// applied nothing, so the commanded set point is the one before it.
+    pub fn last_missed(&mut self) {
+        if let Some(b) = self.before_last.take() {
+            self.commanded = b;
+        }
+    }
+
     /// The counts for the world motion `m`, rounded so that what the controller makes of them
-    /// is no larger than `max_step_m` / `max_step_rad` (the rounding of each component to a
-    /// count can otherwise take a correction at the limit past it, and the controller would
-    /// clip it). `None` for a correction that is not finite.
-    pub fn counts_within(
-        &self,
-        m: &WorldCorrection,
-        max_step_m: f64,
-        max_step_rad: f64,
-    ) -> Option<[i16; 6]> {
+    /// passes no bound `m` itself kept: the per-tick limits of `b`, and the change from the
+    /// last correction sent (the rounding of each component to a count could otherwise take a
+    /// correction at a limit past it, and the controller would clip it). A bound `m` already
+    /// passes (the workspace box pulling a drifted arm back) is the safety layer's decision
+    /// and is left to it. `None` for a correction that is not finite.
+    pub fn counts_within(&self, m: &WorldCorrection, b: &StepBounds) -> Option<[i16; 6]> {
+        let last = self.last_made;
+        let change = |c: &WorldCorrection| {
+            (
+                (c.translation - last.translation).norm(),
+                (c.rotation - last.rotation).norm(),
+            )
+        };
+        // The safety layer measured the change from what it let through, before rounding: a
+        // request within two counts of the limit from what was sent kept it.
+        let (ct, cr) = change(m);
+        let keep_change =
+            ct <= b.max_change_m + 2e-5 && cr <= b.max_change_rad + 0.02f64.to_radians();
         let mut m = *m;
-        for _ in 0..4 {
+        for round in 0..12 {
+            // Shrink by what rounding added (more each round, so that it ends).
+            let margin = 2e-7 * f64::from(1u32 << round.min(10));
             let counts = self.quantise(&self.encode(&m))?;
             let (made, _) = self.made(&counts);
             let (t, r) = (made.translation.norm(), made.rotation.norm());
-            if t <= max_step_m + 1e-12 && r <= max_step_rad + 1e-12 {
+            let (dt, dr) = change(&made);
+            let step_ok = t <= b.max_step_m + 1e-12 && r <= b.max_step_rad + 1e-12;
+            let change_ok =
+                !keep_change || (dt <= b.max_change_m + 1e-12 && dr <= b.max_change_rad + 1e-12);
+            if step_ok && change_ok {
                 return Some(counts);
             }
-            // Shrink by what rounding added, and a count more.
-            let k = ((max_step_m - 1e-5) / t.max(1e-300))
-                .min((max_step_rad - 1e-2f64.to_radians()) / r.max(1e-300))
-                .clamp(0.0, 1.0);
-            m = WorldCorrection {
-                translation: m.translation * k,
-                rotation: m.rotation * k,
-            };
+            // The step towards zero, the change towards the last correction.
+            if !step_ok {
+                let k = ((b.max_step_m - margin) / t.max(1e-300))
+                    .min((b.max_step_rad - margin) / r.max(1e-300))
+                    .clamp(0.0, 1.0);
+                m = WorldCorrection {
+                    translation: m.translation * k,
+                    rotation: m.rotation * k,
+                };
+            } else {
+                let k = ((b.max_change_m - margin) / dt.max(1e-300))
+                    .min((b.max_change_rad - margin) / dr.max(1e-300))
+                    .clamp(0.0, 1.0);
+                m = WorldCorrection {
+                    translation: last.translation + (m.translation - last.translation) * k,
+                    rotation: last.rotation + (m.rotation - last.rotation) * k,
+                };
+            }
         }
         self.quantise(&self.encode(&m))
     }
@@ -225,14 +275,20 @@ mod tests {
         let p = AlterProfile::default();
         let w = AlterWire::new(&p, &start());
         let (max_m, max_rad) = (0.002, 0.5f64.to_radians());
-        // 2 mm along a direction whose components all round up.
-        let d = Vector3::new(1.0, 1.0, 1.0).normalize();
+        // 2 mm whose components both round up to the next count: 1.2055 and 1.5959 mm.
+        let x = 1.2055e-3;
         let m = WorldCorrection {
-            translation: d * max_m,
+            translation: Vector3::new(x, (max_m * max_m - x * x).sqrt(), 0.0),
             rotation: Vector3::new(0.3, -0.3, 0.3).normalize() * max_rad,
         };
         let plain = w.quantise(&w.encode(&m)).unwrap();
-        let within = w.counts_within(&m, max_m, max_rad).unwrap();
+        let b = StepBounds {
+            max_step_m: max_m,
+            max_step_rad: max_rad,
+            max_change_m: 1.0,
+            max_change_rad: 1.0,
+        };
+        let within = w.counts_within(&m, &b).unwrap();
         let (made_plain, _) = w.made(&plain);
         let (made, _) = w.made(&within);
         assert!(
@@ -240,7 +296,34 @@ mod tests {
             "the case rounds up: {plain:?}"
         );
         assert!(made.translation.norm() <= max_m && made.rotation.norm() <= max_rad);
-        assert!(made.translation.norm() > max_m - 2e-5, "{within:?}");
+        // And not much less: within two counts of it.
+        assert!(made.translation.norm() > max_m - 4e-5, "{within:?}");
+    }
+
+    #[test]
+    fn rounding_never_takes_the_change_past_its_limit() {
+        let p = AlterProfile::default();
+        let mut w = AlterWire::new(&p, &start());
+        let b = StepBounds {
+            max_step_m: 0.002,
+            max_step_rad: 0.5f64.to_radians(),
+            max_change_m: 0.0005,
+            max_change_rad: 0.125f64.to_radians(),
+        };
+        // A ramp at exactly the change limit, along a direction whose components round up.
+        let d = Vector3::new(1.2055, (4.0f64 - 1.2055 * 1.2055).sqrt(), 0.0).normalize();
+        let mut prev = WorldCorrection::default();
+        for k in 1..=4 {
+            let m = WorldCorrection {
+                translation: d * (0.0005 * f64::from(k)),
+                rotation: Vector3::zeros(),
+            };
+            let counts = w.counts_within(&m, &b).unwrap();
+            let made = w.sent(&counts);
+            let change = (made.translation - prev.translation).norm();
+            assert!(change <= 0.0005 + 1e-12, "tick {k}: {change}");
+            prev = made;
+        }
     }
 
     #[test]

@@ -28,7 +28,7 @@ use clap::Parser;
 use servo_config::{SystemConfig, control::Arming, link::AlterStart};
 use servo_control::{
     ControlCore, WorldCorrection,
-    alter_wire::AlterWire,
+    alter_wire::{AlterWire, StepBounds},
     arming::ArmRequest,
     rt_loop::{AlterLink, LinkInput, RtCounters, RtLoop, RtMetrics, RtParts},
 };
@@ -79,25 +79,26 @@ struct DriverLink {
     where_answer: servo_config::link::WhereAnswer,
     /// The profile's frame and mode, and the controller's commanded set point.
     wire: AlterWire,
-    /// The controller's per-cycle limits (what is sent never rounds past them).
-    max_step_m: f64,
-    max_step_rad: f64,
+    /// The per-tick limits and the change limit (what is sent never rounds past them).
+    bounds: StepBounds,
 }
 
 impl DriverLink {
-    fn new(
-        driver: HostDriver,
-        profile: &servo_config::link::AlterProfile,
-        start: &Transform,
-    ) -> Self {
+    fn new(driver: HostDriver, cfg: &servo_config::SystemConfig, start: &Transform) -> Self {
+        let (profile, s) = (&cfg.link.profile, &cfg.safety);
+        let bounds = StepBounds {
+            max_step_m: profile.max_step_mm.min(s.max_step_mm) * 1e-3,
+            max_step_rad: profile.max_step_deg.min(s.max_step_deg).to_radians(),
+            max_change_m: s.max_step_change_mm * 1e-3,
+            max_change_rad: s.max_step_change_deg.to_radians(),
+        };
         Self {
             driver,
             term: vec![0u8; 2048].into_boxed_slice(),
             term_len: 0,
             where_answer: profile.where_answer,
             wire: AlterWire::new(profile, start),
-            max_step_m: profile.max_step_mm * 1e-3,
-            max_step_rad: profile.max_step_deg.to_radians(),
+            bounds,
         }
     }
 
@@ -140,9 +141,7 @@ impl AlterLink for DriverLink {
     }
 
     fn reply(&mut self, tick: u16, c: &WorldCorrection) -> Option<WorldCorrection> {
-        let counts = self
-            .wire
-            .counts_within(c, self.max_step_m, self.max_step_rad)?;
+        let counts = self.wire.counts_within(c, &self.bounds)?;
         let q = self.driver.reply_counts(tick, &counts).ok()?;
         Some(self.wire.sent(&q.counts))
     }
@@ -159,6 +158,10 @@ impl AlterLink for DriverLink {
         let r = servo_link::where_answer::parse(&self.term[..self.term_len], self.where_answer)?;
         self.term_len = 0;
         Some(r)
+    }
+
+    fn last_missed(&mut self) {
+        self.wire.last_missed();
     }
 
     fn end_alter(&mut self) {
@@ -426,7 +429,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
             let _ = report_tx.send((report, Ok(())));
             let parts = RtParts {
-                link: DriverLink::new(driver, &rt_cfg.link.profile, &w_h_g0),
+                link: DriverLink::new(driver, &rt_cfg, &w_h_g0),
                 core,
                 poses: pose_out,
                 telemetry: tele_tx,

@@ -69,6 +69,8 @@ pub trait AlterLink {
     fn ask_arm_pose(&mut self) -> bool;
     /// The answer to the last ask, once it is complete (each answer is given once).
     fn arm_answer(&mut self) -> Option<WhereReading>;
+    /// The controller said the last reply missed its cycle (it applied nothing).
+    fn last_missed(&mut self);
 }
 
 /// Counters the loop keeps for the other threads (relaxed atomics: wait-free).
@@ -169,6 +171,11 @@ pub struct RtLoop<L: AlterLink> {
     /// The VAL TOOL in force (`link.profile.tool`): a reading is the joints' kinematics times it.
     tool: Transform,
     arm_readings: rtrb::Producer<ArmReadingV1>,
+    /// The last reply's entry in the history and the set point before it, until the next
+    /// request says whether the controller applied it.
+    last_step: Option<(usize, Transform)>,
+    /// With the `hold` miss policy a missed reply moves nothing: the model takes it back.
+    undo_missed: bool,
 }
 
 impl<L: AlterLink> std::fmt::Debug for RtLoop<L> {
@@ -260,6 +267,9 @@ impl<L: AlterLink> RtLoop<L> {
                 cfg.link.profile.tool.rotation_deg,
             ),
             arm_readings: parts.arm_readings,
+            last_step: None,
+            undo_missed: cfg.link.profile.miss_policy == servo_config::link::MissPolicy::Hold
+                || cfg.link.profile.cumulative,
         }
     }
 
@@ -397,7 +407,16 @@ impl<L: AlterLink> RtLoop<L> {
         c.requests.fetch_add(1, Ordering::Relaxed);
         if late {
             c.missed_replies.fetch_add(1, Ordering::Relaxed);
+            // The controller applied nothing of the last reply: neither does the model.
+            if let Some((i, before)) = self.last_step.take()
+                && self.undo_missed
+            {
+                self.history[i].1 = before;
+                self.w_h_g = before;
+                self.link.last_missed();
+            }
         }
+        self.last_step = None;
         if self.last_request_ns != 0 {
             let period = received_ns.saturating_sub(self.last_request_ns);
             self.latency.record(
@@ -544,10 +563,14 @@ impl<L: AlterLink> RtLoop<L> {
         c.max_step_urad
             .fetch_max((out.rotation.norm() * 1e6) as u64, Ordering::Relaxed);
 
+        let before = self.w_h_g;
         self.w_h_g = out.apply(&self.w_h_g);
         // This tick's correction is applied when the next tick begins; the arm follows it with
         // its lag.
         self.history[self.history_next] = (tick_start + self.tick_ns + ARM_LAG_NS, self.w_h_g);
+        if ok {
+            self.last_step = Some((self.history_next, before));
+        }
         self.history_next = (self.history_next + 1) % HISTORY;
 
         let v = out.as_vector();

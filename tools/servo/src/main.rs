@@ -58,6 +58,8 @@ enum Command {
     Design(cmd::design::DesignCmd),
     /// Simulate a controller on a scenario: design model or multi-rate six-coordinate model.
     Simulate(cmd::simulate::SimulateArgs),
+    /// Save frames of a running system as PNGs (for `servo calib intrinsics`).
+    Grab(cmd::grab::GrabArgs),
     /// The V4L2 cameras of this machine: list them, probe one (formats, controls, timestamps).
     #[command(subcommand)]
     Camera(cmd::camera::CameraCmd),
@@ -94,6 +96,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => cmd::simulate::run(a),
         Command::Bench(c) => cmd::bench::run(c),
         Command::Camera(c) => cmd::camera::run(c),
+        Command::Grab(a) => cmd::grab::run(a),
     };
     match result {
         Ok(code) => code,

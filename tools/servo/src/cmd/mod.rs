@@ -6,6 +6,7 @@ pub mod camera;
 pub mod config;
 pub mod demo;
 pub mod design;
+pub mod grab;
 pub mod jitter;
 pub mod link;
 pub mod live;

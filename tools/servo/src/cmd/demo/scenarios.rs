@@ -144,10 +144,9 @@ impl ArmScenario {
             Self::FarStart => {
                 let (mm, deg) = max_change(run)?;
                 let cfg = &run.cfg.safety;
-                // What is sent is in 0.01 mm and 0.01 degree counts: two ticks' rounding.
                 add(
                     "no tick-to-tick change of the correction above the limit",
-                    mm <= cfg.max_step_change_mm + 0.02 && deg <= cfg.max_step_change_deg + 0.02,
+                    mm <= cfg.max_step_change_mm + 1e-6 && deg <= cfg.max_step_change_deg + 1e-6,
                     format!(
                         "largest change {mm:.3} mm {deg:.3} deg (limit {} mm {} deg), from telemetry.csv",
                         cfg.max_step_change_mm, cfg.max_step_change_deg
