@@ -1,10 +1,10 @@
-//! A measurement, not run by default: what open live pages cost the real-time loop. `servo
+//! A measuring command, not a test: what open live pages cost the real-time loop. `servo
 //! demo --view 127.0.0.1:0` runs `VIEW_LOAD_RUNS` times (default 6) for `VIEW_LOAD_SECONDS`
 //! (default 30), alternately with no page and with three pages open in one headless Chromium
 //! (started before the first run, idle in the runs without pages), and prints the reply
 //! percentiles of each run from its report.json; then checks the target: the median p99
-//! with three pages within 20 % of the median p99 with none. Run it with
-//! `cargo test --release -p servo-integration --test view_load -- --ignored --nocapture`.
+//! with three pages within 20 % of the median p99 with none (exit 1 when missed). Run it with
+//! `cargo bench -p servo-integration --bench view_load`.
 
 use std::{
     io::{BufRead, BufReader},
@@ -38,9 +38,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-#[test]
-#[ignore = "a measurement of several minutes: run it with --ignored"]
-fn reply_p99_with_three_pages_open_and_without() {
+fn main() {
     let Some(bin) = chromium() else {
         eprintln!("SKIPPED: chromium is not installed (tools/setup.sh installs it)");
         return;
@@ -137,5 +135,10 @@ fn reply_p99_with_three_pages_open_and_without() {
         "median reply p99: {none:.1} us with no page, {three:.1} us with three ({:+.1} %)",
         (three / none - 1.0) * 100.0
     );
-    assert!(three <= none * 1.2, "{three:.1} us against {none:.1} us");
+    if three <= none * 1.2 {
+        eprintln!("PASS: within 20 %");
+    } else {
+        eprintln!("FAIL: more than 20 % ({three:.1} us against {none:.1} us)");
+        std::process::exit(1);
+    }
 }

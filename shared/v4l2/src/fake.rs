@@ -9,34 +9,13 @@ use crate::{
     timing,
 };
 
-/// CLOCK_MONOTONIC, nanoseconds.
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: a valid timespec to write into.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+pub use servo_rt::monotonic_ns;
 
 fn sleep_until(t_ns: u64) {
-    if monotonic_ns() >= t_ns {
-        return;
+    if monotonic_ns() < t_ns {
+        // An interrupted or refused sleep only makes the fake deliver early.
+        let _ = servo_rt::timer::sleep_until_ns(t_ns);
     }
-    let ts = libc::timespec {
-        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: a valid timespec; an interrupted sleep only returns early.
-    unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        )
-    };
 }
 
 /// How the fake device behaves.
