@@ -83,6 +83,15 @@ fn cadence_kept_and_limits_kept(r: &RunReport, seconds: f64) {
         r.failure
     );
     assert_eq!(r.reply_failures, Some(0), "replies not written");
+    // The camera's own count, from its summary: frames published, none dropped (the synthetic
+    // camera has no driver to drop them).
+    let cam = r.camera.as_ref().expect("camera in report.json");
+    assert!(cam.frames as f64 >= seconds * 50.0, "{cam:?}");
+    assert_eq!(
+        (cam.source.as_str(), cam.dropped),
+        ("synthetic", 0),
+        "{cam:?}"
+    );
     assert_eq!(r.replies, Some(ticks), "every request answered");
     let missed = r.missed_replies.unwrap();
     let by = misses_by_cause(r);

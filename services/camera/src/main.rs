@@ -325,12 +325,28 @@ fn run(args: Args) -> anyhow::Result<()> {
         "servo-camera: {sequence} frames published, {} overruns",
         timer.overruns()
     );
-    if let Source::V4l2(v) = &source {
-        let c = v.counts();
-        eprintln!(
-            "servo-camera: V4L2: {} frames, {} dropped by the driver, {} out of order",
-            c.frames, c.dropped, c.out_of_order
-        );
+    let (dropped, out_of_order) = match &source {
+        Source::V4l2(v) => {
+            let c = v.counts();
+            eprintln!(
+                "servo-camera: V4L2: {} frames, {} dropped by the driver, {} out of order",
+                c.frames, c.dropped, c.out_of_order
+            );
+            (c.dropped, c.out_of_order)
+        }
+        _ => (0, 0),
+    };
+    if let Some(dir) = &args.run_dir {
+        let summary = servo_report::CameraSummary {
+            source: format!("{:?}", cfg.camera.source).to_lowercase(),
+            frames: sequence,
+            dropped,
+            out_of_order,
+        };
+        let p = dir.join("camera-summary.json");
+        if let Err(e) = servo_report::write_json(&p, &summary) {
+            eprintln!("servo-camera: cannot write {}: {e}", p.display());
+        }
     }
     if let Some(win) = &fault_window {
         eprintln!(

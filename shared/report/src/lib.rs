@@ -25,8 +25,9 @@ pub use misses::{Attribution, MissCause, MissCounts, attribute};
 pub use run_report::{LatencyReport, LatencyUs, Misses, RunReport, SafetyReport, Tracking};
 pub use sim_ticks::{Outcome, SimTick, SimTickWriter, read_sim_ticks};
 pub use summary::{
-    AlterEnd, ArmPose, ArmPoseSource, ControlSummary, EndedBy, Holds, HostLinkCounters,
-    LatencyMetric, LatencyStats, RtState, SafetyCounters, SimulatorSummary, read_json, write_json,
+    AlterEnd, ArmPose, ArmPoseSource, CameraSummary, ControlSummary, EndedBy, Holds,
+    HostLinkCounters, LatencyMetric, LatencyStats, RtState, SafetyCounters, SimulatorSummary,
+    read_json, write_json,
 };
 pub use telemetry::{TelemetryRow, TelemetryWriter, read_telemetry};
 

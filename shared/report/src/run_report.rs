@@ -152,6 +152,8 @@ pub struct RunReport {
     pub safety: Option<SafetyReport>,
     /// The arm's pose readings (`None` without a control summary).
     pub arm_pose: Option<ArmPose>,
+    /// The camera's frames and the frames its driver dropped (`None` without its summary).
+    pub camera: Option<crate::CameraSummary>,
 }
 
 impl RunReport {
@@ -243,6 +245,7 @@ mod tests {
             failure: IgnoredAny,
             safety: IgnoredAny,
             arm_pose: IgnoredAny,
+            camera: IgnoredAny,
         }
         let d: Documented = serde_json::from_str(&text)
             .unwrap_or_else(|e| panic!("report.json lost a documented key: {e}"));

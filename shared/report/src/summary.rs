@@ -317,6 +317,21 @@ pub struct SimFaultCounters {
     pub restarts: u64,
 }
 
+/// `camera-summary.json`: what the camera process counted, written by its last instance when
+/// it exits (a restarted camera counts from its own start).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CameraSummary {
+    /// `camera.source` of the run.
+    pub source: String,
+    /// Frames published.
+    pub frames: u64,
+    /// Frames a V4L2 driver counted in its sequence and never handed over (0 for the others).
+    pub dropped: u64,
+    /// V4L2 frames whose timestamp did not advance.
+    pub out_of_order: u64,
+}
+
 /// `valii-sim-summary.json`: what the simulated VAL II counted, written when it exits.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct SimulatorSummary {

@@ -78,6 +78,13 @@ pub fn build(run: &Run) -> RunReport {
         ..RunReport::default()
     };
     report.take_control(ctl.as_ref());
+    // The camera writes it into the run's own folder (`SERVO_RUN_DIR`, `<out>/run`).
+    report.camera = servo_report::read_json(
+        &run.out
+            .join("run")
+            .join(crate::supervisor::CAMERA_SUMMARY_FILE),
+    )
+    .ok();
     report.latency_us.camera_readout = percentiles_us(&run.seen.camera_ns);
     report.latency_us.vision_processing = percentiles_us(&run.seen.vision_processing_ns);
     report

@@ -26,6 +26,8 @@ pub const SIM_TICKS_FILE: &str = "valii-sim-ticks.csv";
 pub const SIM_SUMMARY_FILE: &str = "valii-sim-summary.json";
 /// Control's end-of-run counters, beside the run's other files.
 pub const CONTROL_SUMMARY_FILE: &str = "control-summary.json";
+/// What the camera process writes into the run's own folder (`<out>/run`) when it exits.
+pub const CAMERA_SUMMARY_FILE: &str = "camera-summary.json";
 
 /// Why the processes cannot go on: one that is never restarted exited.
 #[derive(Debug, Clone, PartialEq, Eq)]
