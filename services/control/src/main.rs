@@ -102,8 +102,10 @@ impl DriverLink {
         }
     }
 
-    /// Moves the driver's terminal text into `term`; when full, the older half goes.
-    fn drain_terminal(&mut self) {
+    /// Moves the driver's terminal text into `term`; when full, the older half goes. True when
+    /// any came.
+    fn drain_terminal(&mut self) -> bool {
+        let mut any = false;
         loop {
             if self.term_len == self.term.len() {
                 let half = self.term.len() / 2;
@@ -112,8 +114,9 @@ impl DriverLink {
             }
             let n = self.driver.read_terminal(&mut self.term[self.term_len..]);
             if n == 0 {
-                return;
+                return any;
             }
+            any = true;
             self.term_len += n;
         }
     }
@@ -154,7 +157,10 @@ impl AlterLink for DriverLink {
     }
 
     fn arm_answer(&mut self) -> Option<servo_link::where_answer::WhereReading> {
-        self.drain_terminal();
+        // Parsed only when text came: most ticks bring none.
+        if !self.drain_terminal() {
+            return None;
+        }
         let r = servo_link::where_answer::parse(&self.term[..self.term_len], self.where_answer)?;
         self.term_len = 0;
         Some(r)
