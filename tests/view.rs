@@ -5,17 +5,15 @@
 //! without the token. Skips, saying so, only where Chromium is not installed.
 
 use std::{
-    io::{BufRead, BufReader},
     path::Path,
-    process::{Child, Command, Stdio},
-    sync::mpsc,
+    process::Command,
     time::{Duration, Instant},
 };
 
 use serde::Deserialize;
 use servo_integration::{
     ONE_AT_A_TIME, binary,
-    browser::{Browser, chromium, http},
+    browser::{Browser, ViewedDemo, chromium, http},
     config_file, tolerant_miss_policy, wait_for,
 };
 use servo_supervisor::SystemStatus;
@@ -44,50 +42,9 @@ fn page_view(b: &mut Browser, p: &servo_integration::browser::Page) -> Option<Pa
     b.eval(p, "window.servoView")
 }
 
-/// A run that a failing test does not leave behind.
-struct Run(Child);
-
-impl Drop for Run {
-    fn drop(&mut self) {
-        if self.0.try_wait().ok().flatten().is_none() {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-}
-
 /// `servo demo` with the page on `view`, and the URL it printed.
-fn demo(cfg: &Path, out: &Path, view: &str, seconds: u32) -> (Run, String) {
-    let mut child = Command::new(binary("servo"))
-        .args([
-            "demo",
-            "--duration",
-            &seconds.to_string(),
-            "--view",
-            view,
-            "--config",
-        ])
-        .arg(cfg)
-        .arg("--out")
-        .arg(out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let (tx, rx) = mpsc::channel();
-    let stderr = child.stderr.take().unwrap();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            eprintln!("  | {line}");
-            if let Some(rest) = line.strip_prefix("servo: live view on ") {
-                let _ = tx.send(rest.split_whitespace().next().unwrap_or("").to_string());
-            }
-        }
-    });
-    let url = rx
-        .recv_timeout(Duration::from_secs(60))
-        .expect("servo demo printed no live view URL within 60 s");
-    (Run(child), url)
+fn demo(cfg: &Path, out: &Path, view: &str, seconds: u32) -> (ViewedDemo, String) {
+    servo_integration::browser::demo_with_view(cfg, out, view, seconds, true)
 }
 
 fn status(cfg: &Path) -> Option<SystemStatus> {
@@ -115,7 +72,7 @@ fn split(url: &str) -> (String, String) {
     (addr.to_string(), query.to_string())
 }
 
-fn wait_exit(run: &mut Run, limit: Duration) -> std::process::ExitStatus {
+fn wait_exit(run: &mut ViewedDemo, limit: Duration) -> std::process::ExitStatus {
     let until = Instant::now() + limit;
     loop {
         if let Some(s) = run.0.try_wait().unwrap() {

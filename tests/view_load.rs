@@ -6,16 +6,11 @@
 //! with three pages within 20 % of the median p99 with none (exit 1 when missed). Run it with
 //! `cargo bench -p servo-integration --bench view_load`.
 
-use std::{
-    io::{BufRead, BufReader},
-    process::{Command, Stdio},
-    sync::mpsc,
-    time::Duration,
-};
+use std::time::Duration;
 
 use serde::Deserialize;
 use servo_integration::{
-    ONE_AT_A_TIME, binary,
+    ONE_AT_A_TIME,
     browser::{Browser, chromium, http},
     config_file, report, tolerant_miss_policy, wait_for,
 };
@@ -52,32 +47,8 @@ fn main() {
     for i in 0..runs {
         let pages = if i % 2 == 1 { 3 } else { 0 };
         let out = dir.path().join(format!("run{i}"));
-        let mut child = Command::new(binary("servo"))
-            .args([
-                "demo",
-                "--duration",
-                &seconds.to_string(),
-                "--view",
-                "127.0.0.1:0",
-            ])
-            .arg("--config")
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&out)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let (tx, rx) = mpsc::channel();
-        let stderr = child.stderr.take().unwrap();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                if let Some(rest) = line.strip_prefix("servo: live view on ") {
-                    let _ = tx.send(rest.split_whitespace().next().unwrap_or("").to_string());
-                }
-            }
-        });
-        let url = rx.recv_timeout(Duration::from_secs(60)).expect("a URL");
+        let (mut run, url) =
+            servo_integration::browser::demo_with_view(&cfg, &out, "127.0.0.1:0", seconds, false);
         let addr = url
             .trim_start_matches("http://")
             .split('/')
@@ -95,7 +66,7 @@ fn main() {
                 "{pages} pages did not connect"
             );
         }
-        let status = child.wait().unwrap();
+        let status = run.0.wait().unwrap();
         assert!(status.success(), "run {i}: {status}");
         for p in opened {
             b.close(p);

@@ -265,3 +265,61 @@ pub fn http(addr: &str, method: &str, path: &str, headers: &[(&str, &str)]) -> (
         .unwrap_or_default();
     (code, body)
 }
+
+/// `servo demo` serving its page, as the browser tests start it; killed when dropped, so a
+/// failing test leaves no run behind.
+#[derive(Debug)]
+pub struct ViewedDemo(pub Child);
+
+impl Drop for ViewedDemo {
+    fn drop(&mut self) {
+        if self.0.try_wait().ok().flatten().is_none() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// Starts `servo demo --view VIEW` for `seconds` on `cfg`, writing into `out`, and returns it
+/// with the URL it printed (`echo`: its stderr is copied to the test's, indented).
+pub fn demo_with_view(
+    cfg: &Path,
+    out: &Path,
+    view: &str,
+    seconds: u32,
+    echo: bool,
+) -> (ViewedDemo, String) {
+    let mut child = Command::new(crate::binary("servo"))
+        .args([
+            "demo",
+            "--duration",
+            &seconds.to_string(),
+            "--view",
+            view,
+            "--config",
+        ])
+        .arg(cfg)
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn servo demo");
+    let (tx, rx) = mpsc::channel();
+    let stderr = child.stderr.take().expect("stderr piped");
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if echo {
+                eprintln!("  | {line}");
+            }
+            if let Some(rest) = line.strip_prefix("servo: live view on ") {
+                let _ = tx.send(rest.split_whitespace().next().unwrap_or("").to_string());
+            }
+        }
+    });
+    let demo = ViewedDemo(child);
+    let url = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("servo demo printed no live view URL within 60 s");
+    (demo, url)
+}
