@@ -1,12 +1,16 @@
 //! Two cells watched over Zenoh: two `servo demo`s on this machine, each in an iceoryx2 domain
 //! of its own (`SERVO_IPC_ROOT`) and with its bridge on (client mode, through a Zenoh router of
-//! ours: `servo-bridge --router`), watched by a third process, `servo status --remote`.
+//! ours: `servo-bridge --router`), watched by a third process, `servo status --remote`, and by
+//! the desk's page of several cells, `servo view --remote`, in headless Chromium.
 //! Then cell A's bridge is SIGKILLed (the supervisor restarts it, the desk sees it again) and
 //! the router is killed and started again (the network cut and restored: both cells come
 //! back on their own).
 //!
-//! Pass rules: the desk lists both cells by name, each with its own status; a command is
-//! refused by the read-only cell and carried out, and audited, by the one that allows them;
+//! Pass rules: the desk lists both cells by name, each with its own status; the page shows both
+//! cards, named, with telemetry, and cell B's frames; a command is refused by the read-only cell
+//! and carried out, and audited, by the one that allows them (from the command line and from
+//! the page, whose buttons need its token); the page marks a cell down while it is unreachable
+//! and shows it again after;
 //! `servo record --remote` writes cell B's MCAP; after each fault
 //! it sees them again; both runs end normally, ALTER ended by the host; no missed reply near a
 //! fault is the host's (attributed by tick: the bridge is one more reader, never in control's
@@ -23,11 +27,13 @@ use std::{
 
 use faults_common::no_panic_in_logs;
 use servo_integration::{
-    ONE_AT_A_TIME, binary, config_file, report, run_with_timeout, tolerant_miss_policy, wait_for,
+    ONE_AT_A_TIME, binary,
+    browser::{Browser, chromium, http},
+    config_file, report, run_with_timeout, tolerant_miss_policy, wait_for,
 };
 use servo_report::{EndedBy, MissCause};
 
-const SECONDS: &str = "26";
+const SECONDS: &str = "36";
 /// Ticks around a fault in which a miss of the host's would be the fault's (1 s each side).
 const NEAR_TICKS: u64 = 36;
 
@@ -89,6 +95,16 @@ impl Cell {
                 .replacen(
                     "allow_commands = false",
                     &format!("allow_commands = {allow_commands}"),
+                    1,
+                )
+                // The cell open to commands also sends its frames (to the desk's page).
+                .replacen(
+                    "frames_hz = 0.0",
+                    if allow_commands {
+                        "frames_hz = 5.0"
+                    } else {
+                        "frames_hz = 0.0"
+                    },
                     1,
                 )
                 .replacen(
@@ -202,6 +218,141 @@ fn status_of<'a>(d: &'a [(String, serde_json::Value)], cell: &str) -> &'a serde_
     &d.iter().find(|(n, _)| n == cell).expect("the cell").1
 }
 
+/// `servo view --remote` on a free loopback port: the desk's page of every cell.
+struct View {
+    _child: Killed,
+    /// `127.0.0.1:PORT`.
+    addr: String,
+    url: String,
+    token: String,
+}
+
+impl View {
+    fn start(port: u16) -> Self {
+        let mut child = Command::new(binary("servo"))
+            .args([
+                "view",
+                "--remote",
+                &format!("tcp/127.0.0.1:{port}"),
+                "--listen",
+                "127.0.0.1:0",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start servo view");
+        let stderr = child.stderr.take().expect("piped");
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(stderr)
+                .lines()
+                .map_while(Result::ok)
+            {
+                eprintln!("  view | {line}");
+                if let Some(url) = line.split(" on ").nth(1).and_then(|r| {
+                    r.split_whitespace()
+                        .next()
+                        .filter(|u| u.starts_with("http://"))
+                }) {
+                    let _ = tx.send(url.to_string());
+                }
+            }
+        });
+        let child = Killed(child);
+        let url = rx
+            .recv_timeout(Duration::from_secs(60))
+            .expect("servo view printed no URL within 60 s");
+        let rest = url.strip_prefix("http://").expect("an http URL");
+        let (addr, token) = rest.split_once("/?token=").expect("a token in the URL");
+        Self {
+            addr: addr.to_string(),
+            token: token.to_string(),
+            url: url.clone(),
+            _child: child,
+        }
+    }
+
+    /// The page's snapshot of the cells (empty when it does not answer).
+    fn cells(&self) -> Vec<serde_json::Value> {
+        let (code, body) = http(&self.addr, "GET", "/api/cells", &[]);
+        if code != 200 {
+            return Vec::new();
+        }
+        serde_json::from_str::<serde_json::Value>(&body)
+            .ok()
+            .and_then(|v| v["cells"].as_array().cloned())
+            .unwrap_or_default()
+    }
+
+    /// Waits until `cond` holds of the snapshot; the last snapshot, or a failure naming it.
+    fn until(
+        &self,
+        limit: Duration,
+        what: &str,
+        mut cond: impl FnMut(&[serde_json::Value]) -> bool,
+    ) -> Vec<serde_json::Value> {
+        let mut last = Vec::new();
+        let ok = wait_for(limit, || {
+            last = self.cells();
+            cond(&last)
+        });
+        assert!(
+            ok,
+            "the desk's page: {what} within {limit:?}; it shows {last:#?}"
+        );
+        last
+    }
+
+    /// A button of the page: its HTTP status and answer.
+    fn press(&self, cell: &str, cmd: &str, with_token: bool) -> (u16, serde_json::Value) {
+        let token = [("x-servo-token", self.token.as_str())];
+        let (code, body) = http(
+            &self.addr,
+            "POST",
+            &format!("/api/cells/{cell}/command/{cmd}"),
+            if with_token { &token } else { &[] },
+        );
+        (code, serde_json::from_str(&body).unwrap_or_default())
+    }
+}
+
+fn viewed<'a>(cells: &'a [serde_json::Value], cell: &str) -> Option<&'a serde_json::Value> {
+    cells.iter().find(|c| c["cell"] == cell)
+}
+
+fn viewed_tick(c: &serde_json::Value) -> u64 {
+    c["telemetry"]["tick"].as_u64().unwrap_or(0)
+}
+
+/// Both cards up, with telemetry past `min_tick` that is still coming.
+fn both_viewed(cells: &[serde_json::Value], min_tick: u64) -> bool {
+    ["cell-a", "cell-b"].iter().all(|n| {
+        viewed(cells, n).is_some_and(|c| {
+            c["up"] == true
+                && viewed_tick(c) > min_tick
+                && c["telemetry"]["since_s"].as_f64().is_some_and(|s| s < 1.0)
+        })
+    })
+}
+
+/// What the page shows in the browser: each card's cell, name, badge, tick and frame width.
+const CARDS_JS: &str = "[...document.querySelectorAll('section.cell')].map(n => ({ \
+    cell: n.dataset.cell, name: n.querySelector('.name').textContent, \
+    up: n.querySelector('.up').textContent, tick: Number(n.querySelector('.tick').textContent) || 0, \
+    frame: n.querySelector('img.frame').naturalWidth, \
+    buttons: !n.querySelector('.buttons').hidden }))";
+
+#[derive(Debug, Clone, serde::Deserialize)]
+struct Card {
+    cell: String,
+    name: String,
+    up: String,
+    tick: f64,
+    frame: u32,
+    buttons: bool,
+}
+
 #[test]
 fn two_cells_watched_through_a_bridge_killed_and_a_router_restarted() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -211,6 +362,7 @@ fn two_cells_watched_through_a_bridge_killed_and_a_router_restarted() {
     // A read-only, B open to commands.
     let mut a = Cell::start(dir.path(), "cell-a", port, false);
     let mut b = Cell::start(dir.path(), "cell-b", port, true);
+    let view = View::start(port);
 
     // 1. The desk lists both, each with its own status.
     let d = both_seen(port, Duration::from_secs(60), 50, |_| true)
@@ -222,6 +374,74 @@ fn two_cells_watched_through_a_bridge_killed_and_a_router_restarted() {
         process(status_of(&d, "cell-b"), "control").0,
         "two cells, two controls"
     );
+
+    // The desk's page: both cells, each named, with live telemetry; cell B's frames.
+    let seen = view.until(
+        Duration::from_secs(60),
+        "both cells named, with telemetry and B's frames",
+        |v| {
+            both_viewed(v, 0)
+                && ["cell-a", "cell-b"].iter().all(|n| {
+                    viewed(v, n).is_some_and(|c| {
+                        c["info"]["name"] == format!("{n} PUMA")
+                            && c["info"]["service_prefix"]
+                                .as_str()
+                                .is_some_and(|p| !p.is_empty())
+                            && c["status"]["tick"].as_u64().is_some_and(|t| t > 0)
+                            && c["telemetry"]["rate_hz"].as_f64().is_some_and(|r| r > 5.0)
+                    })
+                })
+                && viewed(v, "cell-b").is_some_and(|c| c["frame"]["seq"].as_u64() >= Some(2))
+        },
+    );
+    for n in ["cell-a", "cell-b"] {
+        let t = &viewed(&seen, n).unwrap()["telemetry"];
+        eprintln!(
+            "desk page: {n}: {} records/s, age p50 {} ms, max {} ms",
+            t["rate_hz"], t["age_ms_p50"], t["age_ms_max"]
+        );
+    }
+    assert!(
+        viewed(&seen, "cell-a").unwrap()["frame"].is_null(),
+        "cell A sends no frames"
+    );
+    match chromium() {
+        Some(bin) => {
+            let mut browser = Browser::start(bin);
+            let page = browser.open(&view.url);
+            let mut cards: Vec<Card> = Vec::new();
+            let ok = wait_for(Duration::from_secs(60), || {
+                cards = browser.eval(&page, CARDS_JS).unwrap_or_default();
+                cards.len() == 2
+                    && cards.iter().all(|c| c.up == "UP" && c.tick > 0.0)
+                    && cards.iter().any(|c| c.cell == "cell-b" && c.frame > 0)
+            });
+            assert!(ok, "the page in Chromium: {cards:?}");
+            assert_eq!(
+                cards.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(),
+                ["cell-a PUMA", "cell-b PUMA"]
+            );
+            assert_eq!(
+                cards.iter().map(|c| c.buttons).collect::<Vec<_>>(),
+                [false, true],
+                "buttons only on the cell that allows commands"
+            );
+            let first: Vec<f64> = cards.iter().map(|c| c.tick).collect();
+            assert!(
+                wait_for(Duration::from_secs(20), || {
+                    let now: Vec<Card> = browser.eval(&page, CARDS_JS).unwrap_or_default();
+                    now.len() == 2 && now.iter().zip(&first).all(|(c, t0)| c.tick > *t0)
+                }),
+                "the page's ticks do not advance"
+            );
+            let shot = Path::new(env!("CARGO_TARGET_TMPDIR")).join("desk.png");
+            browser.screenshot(&page, &shot);
+            eprintln!("screenshot: {}", shot.display());
+        }
+        None => eprintln!(
+            "notice: chromium is not installed (tools/setup.sh installs it): the desk's page was checked over HTTP only"
+        ),
+    }
 
     // Commands: refused by the read-only cell, carried out (and audited) by the other.
     let remote_command = |word: &str, cell: &str| {
@@ -246,8 +466,21 @@ fn two_cells_watched_through_a_bridge_killed_and_a_router_restarted() {
         d.iter().any(|(n, s)| n == "cell-b" && s["armed"] == false)
     })
     .expect("cell B not disarmed");
-    let o = remote_command("arm", "cell-b");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stdout));
+    // Armed again from the desk's page: its buttons need the page's token, and the read-only
+    // cell refuses them there too.
+    let (code, ans) = view.press("cell-b", "arm", false);
+    assert_eq!(code, 401, "{ans}");
+    let (code, ans) = view.press("cell-a", "disarm", true);
+    assert!(
+        code == 403
+            && ans["accepted"] == false
+            && ans["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("read-only")),
+        "{code} {ans}"
+    );
+    let (code, ans) = view.press("cell-b", "arm", true);
+    assert!(code == 200 && ans["accepted"] == true, "{code} {ans}");
     let audit = std::fs::read_to_string(b.out.join("audit.log")).unwrap_or_default();
     assert!(audit.contains("remote desk via servo-bridge"), "{audit}");
     let d = both_seen(port, Duration::from_secs(20), 0, |_| true).expect("both cells");
@@ -301,6 +534,14 @@ fn two_cells_watched_through_a_bridge_killed_and_a_router_restarted() {
         })
     })
     .expect("cell A's bridge was not restarted and seen within 30 s");
+    view.until(
+        Duration::from_secs(30),
+        "cell A seen lost once and back",
+        |v| {
+            both_viewed(v, kill_tick)
+                && viewed(v, "cell-a").is_some_and(|c| c["losses"].as_u64() >= Some(1))
+        },
+    );
 
     // 3. The network cut (the router killed) and restored (started again on its port).
     let cut_ticks = (tick(status_of(&d, "cell-a")), tick(status_of(&d, "cell-b")));
@@ -311,6 +552,9 @@ fn two_cells_watched_through_a_bridge_killed_and_a_router_restarted() {
         desk(port).is_empty(),
         "the desk still sees cells with the router down"
     );
+    view.until(Duration::from_secs(20), "both cells marked down", |v| {
+        v.len() == 2 && v.iter().all(|c| c["up"] == false)
+    });
     r = router(port);
     both_seen(
         port,
@@ -319,6 +563,12 @@ fn two_cells_watched_through_a_bridge_killed_and_a_router_restarted() {
         |_| true,
     )
     .expect("the cells did not come back within 30 s of the router's restart");
+    view.until(
+        Duration::from_secs(30),
+        "both cells back after the router's restart",
+        |v| both_viewed(v, cut_ticks.0.min(cut_ticks.1)),
+    );
+    drop(view);
     drop(r);
 
     // 4. Both runs ended normally; no miss of the host's near a fault.

@@ -19,6 +19,22 @@ use crate::{
 /// One question's own wait before it is asked again.
 const ASK_EVERY: Duration = Duration::from_millis(400);
 
+/// A question the cell's bridge answered with a refusal (a command on a read-only cell, a
+/// status the supervisor could not give): an answer, not a lost connection.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Refused {
+    pub key: String,
+    pub why: String,
+}
+
+impl std::fmt::Display for Refused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.key, self.why)
+    }
+}
+
+impl std::error::Error for Refused {}
+
 /// A desk's session.
 pub struct Desk {
     session: Session,
@@ -37,11 +53,23 @@ impl std::fmt::Debug for Desk {
 pub type Stream = Subscriber<FifoChannelHandler<Sample>>;
 
 impl Desk {
-    /// Connects to `endpoints` (`tcp/HOST:PORT` of a bridge or a router).
+    /// Connects to `endpoints` (`tcp/HOST:PORT` of a bridge or a router); one that does not
+    /// answer fails the connection.
     pub fn connect(endpoints: &[String], zenoh_config: Option<&str>) -> anyhow::Result<Self> {
+        Self::open(endpoints, zenoh_config, false)
+    }
+
+    /// As [`Desk::connect`], but endpoints that do not answer yet are retried in the
+    /// background (a desk that runs for hours: `servo view`).
+    pub fn watch(endpoints: &[String], zenoh_config: Option<&str>) -> anyhow::Result<Self> {
+        Self::open(endpoints, zenoh_config, true)
+    }
+
+    fn open(endpoints: &[String], zenoh_config: Option<&str>, wait: bool) -> anyhow::Result<Self> {
         let session = session::open(&Role::Desk {
             connect: endpoints,
             zenoh_config,
+            wait,
         })?;
         Ok(Self {
             session,
@@ -138,12 +166,17 @@ impl Desk {
                         return serde_json::from_slice(&s.payload().to_bytes())
                             .with_context(|| format!("{key}: an answer this version cannot read"));
                     }
-                    Err(e) => bail!(
-                        "{key}: {}",
-                        e.payload()
-                            .try_to_string()
-                            .unwrap_or_else(|_| "refused".into())
-                    ),
+                    Err(e) => {
+                        return Err(Refused {
+                            key: key.to_string(),
+                            why: e
+                                .payload()
+                                .try_to_string()
+                                .map(|s| s.to_string())
+                                .unwrap_or_else(|_| "refused".into()),
+                        }
+                        .into());
+                    }
                 }
             }
             if Instant::now() >= until {

@@ -17,6 +17,9 @@ pub enum Role<'a> {
         connect: &'a [String],
         /// A Zenoh configuration file to start from (TLS certificates, credentials).
         zenoh_config: Option<&'a str>,
+        /// Endpoints that do not answer at the start are retried instead of failing the
+        /// session (a desk that runs for hours, `servo view`); a lost one is retried either way.
+        wait: bool,
     },
     /// A router listening on these endpoints.
     Router { listen: &'a [String] },
@@ -74,11 +77,14 @@ pub fn config(role: &Role<'_>) -> anyhow::Result<Config> {
                 set(&mut c, "connect/exit_on_failure", "false")?;
             }
         }
-        Role::Desk { connect, .. } => {
+        Role::Desk { connect, wait, .. } => {
             check_endpoints("--remote", connect)?;
             set(&mut c, "mode", "\"peer\"")?;
             set(&mut c, "listen/endpoints", "[]")?;
             set(&mut c, "connect/endpoints", &json_list(connect))?;
+            if *wait {
+                set(&mut c, "connect/exit_on_failure", "false")?;
+            }
         }
         Role::Router { listen } => {
             check_endpoints("--listen", listen)?;
@@ -119,6 +125,7 @@ mod tests {
         let e = config(&Role::Desk {
             connect: &["127.0.0.1:7447".into()],
             zenoh_config: None,
+            wait: false,
         })
         .unwrap_err()
         .to_string();
@@ -130,6 +137,7 @@ mod tests {
         let e = config(&Role::Desk {
             connect: &[],
             zenoh_config: Some("/nonexistent/zenoh.json5"),
+            wait: false,
         })
         .unwrap_err();
         assert!(

@@ -6,11 +6,19 @@
 //!   bound. The token is `view.token`, or one generated for the run and printed with the URL.
 //!
 //! The token travels as `?token=` in the page's URL (so the printed link opens a working page)
-//! and as the `x-servo-token` header of the page's requests.
+//! and as the `x-servo-token` header of the page's requests. The same rules guard the desk's
+//! page of several cells (`servo view --remote`, crate `servo-desk`).
 
 use std::net::SocketAddr;
 
+use axum::{
+    extract::{Query, Request, State},
+    http::{StatusCode, header},
+    middleware::Next,
+    response::{IntoResponse, Response},
+};
 use rand::Rng;
+use serde::Deserialize;
 
 /// The header that carries the token.
 pub const TOKEN_HEADER: &str = "x-servo-token";
@@ -81,6 +89,16 @@ impl Access {
         self.loopback
     }
 
+    /// The URL an operator opens, with the token, for a page bound to `bound` (on an
+    /// unspecified address, `0.0.0.0`: any of this host's).
+    pub fn url(&self, bound: SocketAddr) -> String {
+        let host = match bound.ip() {
+            std::net::IpAddr::V6(ip) => format!("[{ip}]"),
+            ip => ip.to_string(),
+        };
+        format!("http://{host}:{}/?token={}", bound.port(), self.token)
+    }
+
     /// Whether a request for `need` that showed `token` (if any) may go on.
     pub fn allows(&self, need: Need, token: Option<&str>) -> bool {
         let ok = token.is_some_and(|t| same(t, &self.token));
@@ -88,6 +106,64 @@ impl Access {
             Need::View => self.loopback || ok,
             Need::Command => ok,
         }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+struct TokenQuery {
+    token: Option<String>,
+}
+
+/// The cookie a page opened with the token gets, so that its scripts and stream load too.
+const COOKIE: &str = "servo_token";
+
+/// The token a request shows: its header, `?token=` in its URL, or the page's cookie.
+pub fn token_of(req: &Request) -> Option<String> {
+    let header = req
+        .headers()
+        .get(TOKEN_HEADER)
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_string);
+    let query = || {
+        Query::<TokenQuery>::try_from_uri(req.uri())
+            .ok()
+            .and_then(|q| q.0.token)
+    };
+    let cookie = || {
+        req.headers()
+            .get_all(header::COOKIE)
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(';'))
+            .find_map(|c| c.trim().strip_prefix(COOKIE)?.strip_prefix('='))
+            .map(str::to_string)
+    };
+    header.or_else(query).or_else(cookie)
+}
+
+/// The middleware of every page's routes (`middleware::from_fn_with_state(access, guard)`):
+/// a request that may not view gets 401; off loopback, an allowed one gets the token as a
+/// cookie, so that the page's own requests (scripts, stream) carry it.
+pub async fn guard(State(access): State<Access>, req: Request, next: Next) -> Response {
+    let token = token_of(&req);
+    if access.allows(Need::View, token.as_deref()) {
+        let mut response = next.run(req).await;
+        if !access.loopback()
+            && let Ok(v) = format!(
+                "{COOKIE}={}; HttpOnly; SameSite=Strict; Path=/",
+                access.token()
+            )
+            .parse()
+        {
+            response.headers_mut().insert(header::SET_COOKIE, v);
+        }
+        response
+    } else {
+        (
+            StatusCode::UNAUTHORIZED,
+            "this page is served off loopback: open it with the ?token= printed when it started (or view.token)\n",
+        )
+            .into_response()
     }
 }
 

@@ -90,15 +90,6 @@ fn bind(addr: SocketAddr) -> Option<std::net::TcpListener> {
     }
 }
 
-/// The URL an operator opens (on an unspecified address, `0.0.0.0`: any of this host's).
-fn url_of(bound: SocketAddr, access: &Access) -> String {
-    let host = match bound.ip() {
-        std::net::IpAddr::V6(ip) => format!("[{ip}]"),
-        ip => ip.to_string(),
-    };
-    format!("http://{host}:{}/?token={}", bound.port(), access.token())
-}
-
 /// Starts what the run shows and records: the page on `view` (when given and it binds) and
 /// the `sinks` given (the recorder). Returns the handle whose [`LiveStatus`] the run writes.
 pub fn start(
@@ -136,7 +127,7 @@ pub fn start(
             jpeg_quality: 75,
         };
         sinks.push(Box::new(PageSink::new(hub.clone(), live.clone(), setup)));
-        let u = url_of(bound, &access);
+        let u = access.url(bound);
         let where_ = if access.loopback() {
             "loopback: viewing is open to this machine, the buttons need the token"
         } else if bound.ip().is_unspecified() {

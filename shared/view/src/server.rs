@@ -14,11 +14,11 @@ use axum::{
     Json, Router,
     body::Bytes,
     extract::{
-        ConnectInfo, Path, Query, Request, State,
+        ConnectInfo, Path, State,
         ws::{Message, WebSocket, WebSocketUpgrade},
     },
     http::{HeaderMap, StatusCode, header},
-    middleware::{self, Next},
+    middleware,
     response::{IntoResponse, Response},
     routing::{get, post},
 };
@@ -27,7 +27,7 @@ use servo_messages::CommandKind;
 use tokio::sync::{broadcast::error::RecvError, watch};
 
 use crate::{
-    access::{Access, Need, TOKEN_HEADER},
+    access::{self, Access, Need, TOKEN_HEADER},
     hub::{FrameOut, Hub, Outgoing},
 };
 
@@ -43,62 +43,6 @@ struct App {
     access: Access,
     prefix: String,
     shutdown: watch::Receiver<bool>,
-}
-
-#[derive(Debug, Deserialize)]
-struct TokenQuery {
-    token: Option<String>,
-}
-
-/// The cookie a page opened with the token gets, so that its scripts and stream load too.
-const COOKIE: &str = "servo_token";
-
-/// The token a request shows: its header, `?token=` in its URL, or the page's cookie.
-fn token_of(req: &Request) -> Option<String> {
-    let header = req
-        .headers()
-        .get(TOKEN_HEADER)
-        .and_then(|v| v.to_str().ok())
-        .map(str::to_string);
-    let query = || {
-        Query::<TokenQuery>::try_from_uri(req.uri())
-            .ok()
-            .and_then(|q| q.0.token)
-    };
-    let cookie = || {
-        req.headers()
-            .get_all(header::COOKIE)
-            .iter()
-            .filter_map(|v| v.to_str().ok())
-            .flat_map(|v| v.split(';'))
-            .find_map(|c| c.trim().strip_prefix(COOKIE)?.strip_prefix('='))
-            .map(str::to_string)
-    };
-    header.or_else(query).or_else(cookie)
-}
-
-async fn guard(State(app): State<App>, req: Request, next: Next) -> Response {
-    let token = token_of(&req);
-    if app.access.allows(Need::View, token.as_deref()) {
-        let mut response = next.run(req).await;
-        // Off loopback, the page's own requests (scripts, stream) carry the token as a cookie.
-        if !app.access.loopback()
-            && let Ok(v) = format!(
-                "{COOKIE}={}; HttpOnly; SameSite=Strict; Path=/",
-                app.access.token()
-            )
-            .parse()
-        {
-            response.headers_mut().insert(header::SET_COOKIE, v);
-        }
-        response
-    } else {
-        (
-            StatusCode::UNAUTHORIZED,
-            "this live view is served off loopback: open it with the ?token= the supervisor printed (or view.token)\n",
-        )
-            .into_response()
-    }
 }
 
 fn asset(kind: &'static str, body: &'static str) -> Response {
@@ -288,7 +232,10 @@ fn router(app: App) -> Router {
         .route("/ws", get(ws))
         .route("/api/state", get(state))
         .route("/api/command/{kind}", post(command))
-        .layer(middleware::from_fn_with_state(app.clone(), guard))
+        .layer(middleware::from_fn_with_state(
+            app.access.clone(),
+            access::guard,
+        ))
         .with_state(app)
 }
 
@@ -300,7 +247,7 @@ pub struct Server {
 }
 
 impl Server {
-    /// Serves on `listener` (already bound) from a thread of its own.
+    /// Serves the live page on `listener` (already bound) from a thread of its own.
     pub fn start(
         listener: std::net::TcpListener,
         hub: Arc<Hub>,
@@ -308,27 +255,49 @@ impl Server {
         prefix: String,
     ) -> anyhow::Result<Self> {
         let (shutdown, rx) = watch::channel(false);
-        let (done_tx, done) = mpsc::channel();
-        listener.set_nonblocking(true)?;
-        let runtime = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .thread_name("view-server")
-            .build()?;
         let app = App {
             hub,
             access,
             prefix,
             shutdown: rx.clone(),
         };
+        Self::serve_with(listener, router(app), "view-server", shutdown, rx)
+    }
+
+    /// Serves `routes` on `listener` (already bound) from a thread named `name`, with a
+    /// one-thread tokio runtime of its own (the desk's page of several cells uses it too).
+    pub fn serve(
+        listener: std::net::TcpListener,
+        routes: Router,
+        name: &str,
+    ) -> anyhow::Result<Self> {
+        let (shutdown, rx) = watch::channel(false);
+        Self::serve_with(listener, routes, name, shutdown, rx)
+    }
+
+    fn serve_with(
+        listener: std::net::TcpListener,
+        routes: Router,
+        name: &str,
+        shutdown: watch::Sender<bool>,
+        rx: watch::Receiver<bool>,
+    ) -> anyhow::Result<Self> {
+        let (done_tx, done) = mpsc::channel();
+        listener.set_nonblocking(true)?;
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .thread_name(name)
+            .build()?;
+        let who = name.to_string();
         std::thread::Builder::new()
-            .name("view-server".into())
+            .name(name.into())
             .spawn(move || {
                 let result = runtime.block_on(async move {
                     let listener = tokio::net::TcpListener::from_std(listener)?;
                     let mut stop = rx;
                     axum::serve(
                         listener,
-                        router(app).into_make_service_with_connect_info::<SocketAddr>(),
+                        routes.into_make_service_with_connect_info::<SocketAddr>(),
                     )
                     .with_graceful_shutdown(async move {
                         let _ = stop.wait_for(|s| *s).await;
@@ -336,7 +305,7 @@ impl Server {
                     .await
                 });
                 if let Err(e) = result {
-                    eprintln!("servo: live view: the server stopped: {e}");
+                    eprintln!("servo: {who}: the server stopped: {e}");
                 }
                 runtime.shutdown_timeout(Duration::from_millis(500));
                 let _ = done_tx.send(());

@@ -32,6 +32,8 @@ enum Command {
     Soak(cmd::soak::SoakArgs),
     /// Record a remote cell (through its bridge) as MCAP on this machine.
     Record(cmd::record::RecordArgs),
+    /// The live page of several cells, each through its bridge (`--remote`), on this desk.
+    View(cmd::view::ViewArgs),
     /// Restart the vision process of a running system while the arm keeps servoing.
     Restart(cmd::ops::RestartArgs),
     /// Show the processes and figures of a running system (a table, or `--json`).
@@ -86,6 +88,7 @@ fn main() -> ExitCode {
         Command::Restart(a) => cmd::ops::restart(a),
         Command::Status(a) => cmd::ops::status(a),
         Command::Record(a) => cmd::record::run(a),
+        Command::View(a) => cmd::view::run(a),
         Command::Stop(a) => cmd::ops::stop(a),
         Command::Arm(a) => cmd::ops::arm(a),
         Command::Disarm(a) => cmd::ops::disarm(a),

@@ -18,3 +18,4 @@ pub mod report;
 pub mod rt_check;
 pub mod simulate;
 pub mod soak;
+pub mod view;
