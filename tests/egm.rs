@@ -6,6 +6,10 @@
 //! - the demo tracks: poses used, tracking RMS bounded (generously: a noisy 2-core VM), no
 //!   correction above the per-tick limit (the VAL II's speed at the 4 ms tick), EGM ran to the
 //!   end with few late cycles, the arm's pose read from feedBack;
+//! - path correction at 48 ms (`link.egm.mode = "path-correction"`), the programmed path
+//!   moving the camera 56 mm sideways while the object moves (translation only: path
+//!   correction cannot turn the tool): the demo tracks, every reply a path correction, none
+//!   with a rotation;
 //! - control stopped for 0.6 s with `link.egm.comm_timeout_s = 0.3`: egm-sim's comm timeout
 //!   fires, EGM and the motion stop, egm-sim exits with status 2, the supervisor reports it and
 //!   the demo fails, with EGM's reason in report.json.
@@ -94,6 +98,87 @@ fn the_demo_tracks_at_a_4_ms_tick() {
     let arm = r.arm_pose.expect("arm pose");
     assert!(arm.readings >= 8, "{arm:?}");
     assert!(arm.drift_mm_max.unwrap() < 2.0, "{arm:?}");
+}
+
+#[test]
+fn the_demo_tracks_by_path_correction_at_48_ms() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    // A translation-only scenario (path correction moves the path, it cannot turn the tool),
+    // the object moving from 5 s; the RAPID path moves the camera 56 mm along y over the whole run (4 mm/s), so that
+    // the tracking judged from 8 s is judged against it.
+    let cfg = config_file(dir.path(), "egm-path", |t| {
+        let mut t = t
+            .replacen("motion_start_s = 12.0", "motion_start_s = 5.0", 1)
+            .replacen(
+                "rotation_deg = [6.0, -6.0, 6.0]",
+                "rotation_deg = [0.0, 0.0, 0.0]",
+                1,
+            )
+            .replacen(
+                "rotation_deg = [8.0, 2.0, 2.0]",
+                "rotation_deg = [0.0, 0.0, 0.0]",
+                1,
+            );
+        t.push_str(
+            "\n[link.egm]\nmode = \"path-correction\"\ncycle_ms = 48\npath_move_mm = [0.0, 56.0, 0.0]\npath_duration_s = 14.0\n",
+        );
+        t
+    });
+    assert!(
+        !std::fs::read_to_string(&cfg)
+            .unwrap()
+            .contains("rotation_deg = [8.0"),
+        "the test's edit of [scenario] no longer matches config/default.toml"
+    );
+    let out = dir.path().join("out");
+    let o = run_with_timeout(
+        Command::new(binary("servo"))
+            .args(["demo", "--robot", "abb-egm", "--duration", "14", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out),
+        Duration::from_secs(120),
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "servo demo failed:\n{stderr}");
+    no_panic_in_logs(&out);
+    let r = report(&out);
+    assert!(r.failure.is_none(), "{:?}", r.failure);
+    // The tick is path correction's: some 290 cycles in 14 s.
+    let ticks = r.alter_ticks.unwrap();
+    assert!(ticks as f64 >= 14.0 / 0.048 * 0.7, "{ticks} ticks");
+    assert!(
+        (r.step_limit_mm - 2.0 * 48.0 / 28.0).abs() < 1e-9,
+        "{}",
+        r.step_limit_mm
+    );
+    assert!(r.within_step_limits(), "above the per-tick limit: {r:?}");
+    let egm = r.egm_controller.clone().expect("egm-sim's summary");
+    assert_eq!((egm.mode.as_str(), egm.cycle_ms), ("path-correction", 48));
+    assert!(!egm.stopped, "{}", egm.message);
+    assert_eq!(egm.wrong_kind, 0, "a reply of the wrong kind: {egm:?}");
+    assert!(
+        egm.late as f64 <= (egm.cycles as f64 * 0.02).max(5.0),
+        "{} late of {} cycles",
+        egm.late,
+        egm.cycles
+    );
+    // Tracking in translation: the path's motion taken out by the corrections (uncorrected, it
+    // alone would leave 32 to 56 mm in the judged window); no rotation was sent, none needed.
+    assert!(r.tracking.samples > 50, "{:?}", r.tracking);
+    assert!(
+        r.tracking.rms_mm < 3.0 && r.tracking.rms_deg < 0.3,
+        "tracking {:?}",
+        r.tracking
+    );
+    let rows = servo_report::read_telemetry(&out.join("telemetry.csv")).expect("telemetry.csv");
+    assert!(rows.len() as u64 >= ticks / 2, "{} rows", rows.len());
+    assert!(
+        rows.iter()
+            .all(|t| [t.drx_rad, t.dry_rad, t.drz_rad] == [0.0; 3]),
+        "a rotation in a path correction"
+    );
 }
 
 #[test]

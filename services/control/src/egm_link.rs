@@ -11,6 +11,12 @@
 //!   as a quaternion, in the configured correction frame (BASE: base coordinates; TOOL: the
 //!   start pose's frame, `start⁻¹ · target`). The controller keeps the last target while none
 //!   comes, so a late reply loses nothing.
+//! - **Path correction** (`link.egm.mode = "path-correction"`, every 48 ms): the robot runs
+//!   its RAPID path (`EGMMoveL`) and each reply is an `EgmSensorPathCorr`: the translation
+//!   corrected so far, in mm along the start pose's axes (the sensor frame of `EGMActMove`).
+//!   Rotations cannot be corrected this way: [`AlterLink::reply`] sends and returns the
+//!   translation only, so that control's model holds what the arm does. The path's own motion
+//!   reaches control through the feedBack readings, as any drift does.
 //! - **The arm's pose.** Every `EgmRobot` carries the actual pose (feedBack, in base
 //!   coordinates whatever the correction frame): after an ask
 //!   (every `link.where_period_s`, [`crate::arm_pose::WherePoll::in_requests`]) the next
@@ -26,9 +32,10 @@
 //! the receive with its deadline) or panic, and nothing here does: the host's buffers and its
 //! prost messages are made once (servo-egm's `tests/no_alloc.rs`, and the test below).
 
+use nalgebra::Vector3;
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
-use servo_config::link::EgmFrame;
-use servo_egm::{DriverError, MciState, PoseTarget, RapidExecState, Request, UdpHost};
+use servo_config::link::{EgmFrame, EgmMode};
+use servo_egm::{DriverError, MciState, PathCorr, PoseTarget, RapidExecState, Request, UdpHost};
 use servo_geometry::Transform;
 use servo_messages::LinkCountersV1;
 
@@ -61,10 +68,23 @@ pub fn transform_to_target(h: &Transform) -> PoseTarget {
     }
 }
 
+/// Path correction's offset for `target` (the start pose moved by the corrections so far):
+/// its translation from `start`, mm along the start pose's axes. The age is 0: the offset is
+/// the loop's newest, made for this cycle.
+pub fn path_correction(start: &Transform, target: &Transform) -> PathCorr {
+    let d: Vector3<f64> =
+        start.rotation.inverse() * (target.translation.vector - start.translation.vector) * 1e3;
+    PathCorr {
+        pos_mm: [d.x, d.y, d.z],
+        age_ms: 0,
+    }
+}
+
 /// The host's end of EGM, as the loop's link.
 #[derive(Debug)]
 pub struct EgmLink {
     host: UdpHost,
+    mode: EgmMode,
     frame: EgmFrame,
     /// The pose targets are relative to (the first request's feedBack).
     start: Transform,
@@ -92,6 +112,7 @@ impl EgmLink {
             .map_err(|e| anyhow::anyhow!("link.egm.listen {:?}: {e}", cfg.listen))?;
         Ok(Self {
             host: UdpHost::bind(listen)?,
+            mode: cfg.mode,
             frame: cfg.frame,
             start: Transform::identity(),
             target: Transform::identity(),
@@ -113,6 +134,11 @@ impl EgmLink {
     }
 
     fn send(&mut self, target: &Transform) -> Result<u32, DriverError> {
+        if self.mode == EgmMode::PathCorrection {
+            return self
+                .host
+                .reply_path_corr(&path_correction(&self.start, target));
+        }
         let in_frame = match self.frame {
             EgmFrame::Base => *target,
             EgmFrame::Tool => self.start.inverse() * target,
@@ -226,10 +252,18 @@ impl AlterLink for EgmLink {
     }
 
     fn reply(&mut self, _tick: u16, c: &WorldCorrection) -> Option<WorldCorrection> {
+        let c = match self.mode {
+            EgmMode::Pose => *c,
+            // Path correction moves the path, it cannot turn the tool.
+            EgmMode::PathCorrection => WorldCorrection {
+                translation: c.translation,
+                rotation: Vector3::zeros(),
+            },
+        };
         let next = c.apply(&self.target);
         self.send(&next).ok()?;
         self.target = next;
-        Some(*c)
+        Some(c)
     }
 
     fn end_alter(&mut self) {
@@ -391,5 +425,108 @@ mod tests {
         assert!(t[0].pos_mm.iter().all(|v| v.abs() < 1e-9), "{:?}", t[0]);
         assert!((t[0].orient[0].abs() - 1.0).abs() < 1e-9);
         assert!((t[1].pos_mm[0] - 10.1).abs() < 1e-6, "{:?}", t[1]);
+    }
+}
+
+#[cfg(test)]
+mod path_correction_tests {
+    use nalgebra::Vector3;
+    use servo_egm::{
+        CartesianPose, Header, Inbound, MessageType, Motion, RobotMsg, RobotWriter, parse_inbound,
+    };
+
+    use super::*;
+
+    /// The start pose (500, 0, 800) mm, turned 180 degrees about x (as in the tests above).
+    fn start() -> Transform {
+        egm_to_transform(&[500.0, 0.0, 800.0], &[0.0, 1.0, 0.0, 0.0]).unwrap()
+    }
+
+    #[test]
+    fn the_offset_is_the_translation_along_the_start_pose_axes() {
+        let s = start();
+        let moved = WorldCorrection {
+            translation: Vector3::new(0.001, 0.002, 0.003),
+            rotation: Vector3::zeros(),
+        }
+        .apply(&s);
+        let c = path_correction(&s, &moved);
+        // Turned about x: the base's y and z are the tool's -y and -z.
+        for (got, want) in c.pos_mm.iter().zip([1.0, -2.0, -3.0]) {
+            assert!((got - want).abs() < 1e-9, "{:?}", c.pos_mm);
+        }
+        assert_eq!(path_correction(&s, &s).pos_mm, [0.0; 3]);
+    }
+
+    #[test]
+    fn path_correction_sends_translation_only_and_says_so() {
+        let cfg = servo_config::link::EgmSection {
+            mode: EgmMode::PathCorrection,
+            cycle_ms: servo_config::link::EGM_PATH_CORRECTION_MS,
+            ..Default::default()
+        };
+        let mut link = EgmLink::bind(&cfg).unwrap();
+        let to = link.local_addr().unwrap();
+        let ctl = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        ctl.set_read_timeout(Some(std::time::Duration::from_secs(1)))
+            .unwrap();
+        let mut w = RobotWriter::new();
+        let mut buf = [0u8; 1024];
+        let mut send = |seqno: u32| {
+            let m = RobotMsg {
+                header: Header {
+                    seqno: Some(seqno),
+                    tm: Some(48 * seqno),
+                    mtype: MessageType::Data,
+                },
+                feedback: Some(Motion {
+                    joints: servo_egm::Joints::from_slice(&[0.0, -90.0, 90.0, 0.0, 90.0, 0.0]),
+                    cartesian: Some(CartesianPose {
+                        pos: Some([500.0, 0.0, 800.0]),
+                        orient: Some([0.0, 1.0, 0.0, 0.0]),
+                        euler: None,
+                    }),
+                    time: None,
+                }),
+                mci_state: Some(MciState::Running),
+                ..Default::default()
+            };
+            let n = w.write(&m, &mut buf).unwrap();
+            ctl.send_to(&buf[..n], to).unwrap();
+        };
+        let read = |ctl: &std::net::UdpSocket| {
+            let mut b = [0u8; 1024];
+            let n = ctl.recv(&mut b).unwrap();
+            match parse_inbound(&b[..n]).unwrap() {
+                Inbound::PathCorrection(p) => p.path_corr.expect("a correction"),
+                other => panic!("not a path correction: {other:?}"),
+            }
+        };
+        send(1);
+        link.start(servo_rt::monotonic_ns() + 1_000_000_000)
+            .unwrap();
+        assert_eq!(read(&ctl).pos_mm, [0.0; 3], "the start: no offset");
+        let step = WorldCorrection {
+            translation: Vector3::new(0.0, 0.0005, 0.0),
+            rotation: Vector3::new(0.0, 0.0, 0.01),
+        };
+        for k in 2..=5u32 {
+            send(k);
+            assert!(matches!(
+                link.poll(servo_rt::monotonic_ns() + 1_000_000_000),
+                LinkInput::Request { .. }
+            ));
+            let sent = link.reply(k as u16, &step).unwrap();
+            assert_eq!(sent.translation, step.translation);
+            assert_eq!(
+                sent.rotation,
+                Vector3::zeros(),
+                "no rotation in path correction"
+            );
+            let c = read(&ctl);
+            let want = -0.5 * f64::from(k - 1);
+            assert!((c.pos_mm[1] - want).abs() < 1e-9, "{k}: {:?}", c.pos_mm);
+            assert!(c.pos_mm[0].abs() < 1e-9 && c.pos_mm[2].abs() < 1e-9);
+        }
     }
 }

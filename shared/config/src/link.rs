@@ -354,6 +354,32 @@ pub enum EgmFrame {
     Tool,
 }
 
+/// How EGM is run: position guidance or path correction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EgmMode {
+    /// Position guidance (`EGMActPose`, `EGMRunPose`): every reply an absolute pose target
+    /// (`EgmSensor`), every 4 ms or more.
+    Pose,
+    /// Path correction (`EGMActMove`, `EGMMoveL`): the robot runs its RAPID path, and every
+    /// reply (`EgmSensorPathCorr`, every 48 ms) offsets it, translation only, along the
+    /// sensor frame's axes. The loop's rotation corrections are not sent.
+    PathCorrection,
+}
+
+impl EgmMode {
+    /// The name on the command line of egm-sim.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Pose => "pose",
+            Self::PathCorrection => "path-correction",
+        }
+    }
+}
+
+/// The path correction's cycle (`EGMActMove \SampleRate`), ms.
+pub const EGM_PATH_CORRECTION_MS: u32 = 48;
+
 /// ABB EGM as the host (the "sensor") sees it; used when `link.robot = "abb-egm"`.
 ///
 /// The controller's UCdevice must send to `listen`; its RAPID program runs `EGMSetupUC`
@@ -366,8 +392,10 @@ pub struct EgmSection {
     /// UCdevice's Remote Address and Remote Port Number). Port 0 takes a free port: the
     /// simulator is told which (`servo demo` on loopback). Default `127.0.0.1:0`.
     pub listen: String,
+    /// `pose` (default: position guidance) or `path-correction`.
+    pub mode: EgmMode,
     /// The EGM cycle, milliseconds (`\SampleRate`, a multiple of 4; default 4). It is the
-    /// control loop's tick.
+    /// control loop's tick. Path correction runs at 48.
     pub cycle_ms: u32,
     /// The correction frame of the targets: `base` (default) or `tool`.
     pub frame: EgmFrame,
@@ -385,12 +413,19 @@ pub struct EgmSection {
     /// safety layer allows must not exceed it.
     pub max_mm_per_s: f64,
     pub max_deg_per_s: f64,
+    /// Path correction, for the simulator: the programmed `EGMMoveL` from the start pose,
+    /// mm in base coordinates, and how long it takes, seconds (default: no move, the path
+    /// holds the start pose and the corrections do all the tracking). On a real controller
+    /// the path is the RAPID program's.
+    pub path_move_mm: [f64; 3],
+    pub path_duration_s: f64,
 }
 
 impl Default for EgmSection {
     fn default() -> Self {
         Self {
             listen: "127.0.0.1:0".into(),
+            mode: EgmMode::Pose,
             cycle_ms: 4,
             frame: EgmFrame::Base,
             comm_timeout_s: 1.0,
@@ -399,6 +434,8 @@ impl Default for EgmSection {
             lp_filter_hz: 20.0,
             max_mm_per_s: 250.0,
             max_deg_per_s: 25.0,
+            path_move_mm: [0.0; 3],
+            path_duration_s: 0.0,
         }
     }
 }
@@ -421,6 +458,34 @@ impl Validate for EgmSection {
                     "expected a multiple of 4 from 4 to 48 (EGM's \\SampleRate), got {}",
                     self.cycle_ms
                 ),
+            ));
+        }
+        if self.mode == EgmMode::PathCorrection && self.cycle_ms != EGM_PATH_CORRECTION_MS {
+            issues.push(Issue::new(
+                format!("{key}.cycle_ms"),
+                format!(
+                    "path correction runs at {EGM_PATH_CORRECTION_MS} ms (EGMActMove \\SampleRate:={EGM_PATH_CORRECTION_MS}): set cycle_ms = {EGM_PATH_CORRECTION_MS}, got {}",
+                    self.cycle_ms
+                ),
+            ));
+        }
+        if self
+            .path_move_mm
+            .iter()
+            .any(|v| !v.is_finite() || v.abs() > 2000.0)
+        {
+            issues.push(Issue::new(
+                format!("{key}.path_move_mm"),
+                format!(
+                    "expected three distances within ±2000 mm, got {:?}",
+                    self.path_move_mm
+                ),
+            ));
+        }
+        if !(self.path_duration_s.is_finite() && (0.0..=86_400.0).contains(&self.path_duration_s)) {
+            issues.push(Issue::new(
+                format!("{key}.path_duration_s"),
+                format!("expected 0 to 86400 seconds, got {}", self.path_duration_s),
             ));
         }
         if !(self.comm_timeout_s.is_finite() && (0.01..=3600.0).contains(&self.comm_timeout_s)) {

@@ -342,6 +342,19 @@ fn abb_egm_takes_its_cycle_as_the_tick_and_every_egm_key_is_validated() {
         ),
         // The safety layer's 71 mm/s must be within the controller's speed limit.
         ("[link.egm]\nmax_mm_per_s = 50.0\n", "safety.max_step_mm"),
+        // Path correction runs at 48 ms.
+        (
+            "[link.egm]\nmode = \"path-correction\"\n",
+            "link.egm.cycle_ms",
+        ),
+        (
+            "[link.egm]\nmode = \"path-correction\"\ncycle_ms = 48\npath_move_mm = [0.0, 1e9, 0.0]\n",
+            "link.egm.path_move_mm",
+        ),
+        (
+            "[link.egm]\npath_duration_s = -1.0\n",
+            "link.egm.path_duration_s",
+        ),
     ] {
         assert_eq!(keys_of(&egm(table)), vec![key.to_string()], "{table}");
     }
@@ -362,4 +375,13 @@ fn abb_egm_takes_its_cycle_as_the_tick_and_every_egm_key_is_validated() {
     assert_eq!(cfg.link.egm.frame, link::EgmFrame::Tool);
     let t = cfg.to_toml();
     assert_eq!(SystemConfig::from_toml_str(&t, "printed").unwrap(), cfg);
+    let cfg = SystemConfig::from_toml_str(
+        &egm("[link.egm]\nmode = \"path-correction\"\ncycle_ms = 48\npath_move_mm = [0.0, 40.0, 0.0]\npath_duration_s = 10.0\n"),
+        "t",
+    )
+    .expect("valid");
+    assert_eq!(cfg.tick_ms(), 48.0);
+    assert_eq!(cfg.link.egm.mode, link::EgmMode::PathCorrection);
+    // The per-tick limits follow the tick: the same speed, 48 ms of it.
+    assert!((cfg.tick_safety().max_step_mm - 2.0 * 48.0 / 28.0).abs() < 1e-12);
 }

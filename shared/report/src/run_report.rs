@@ -170,6 +170,8 @@ pub struct RunReport {
 #[serde(default)]
 pub struct EgmControllerSummary {
     pub cycle_ms: u32,
+    /// "pose" (position guidance) or "path-correction".
+    pub mode: String,
     /// EGMSetupUC's `\CommTimeout`, seconds.
     pub comm_timeout_s: f64,
     pub cycles: u64,
@@ -184,6 +186,8 @@ pub struct EgmControllerSummary {
     pub limited_cycles: u64,
     /// Cycles that ended with mciConvergenceMet.
     pub converged_cycles: u64,
+    /// Messages of the other mode's kind (not used by the controller).
+    pub wrong_kind: u64,
     /// What each late cycle is put down to.
     pub late_causes: EgmLateCauses,
     /// EGM stopped on the comm timeout.

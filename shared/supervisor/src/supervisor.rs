@@ -129,7 +129,7 @@ impl Supervisor {
                     "--bind".into(),
                     "127.0.0.1:0".into(),
                     "--mode".into(),
-                    "pose".into(),
+                    e.mode.name().into(),
                     "--cycle-ms".into(),
                     e.cycle_ms.to_string(),
                     "--frame".into(),
@@ -152,6 +152,15 @@ impl Supervisor {
                     "--summary".into(),
                     out.join(EGM_SIM_SUMMARY_FILE).display().to_string(),
                 ];
+                if e.mode == servo_config::link::EgmMode::PathCorrection {
+                    let [x, y, z] = e.path_move_mm;
+                    args.extend([
+                        "--path-move".into(),
+                        format!("{x},{y},{z}"),
+                        "--path-duration-s".into(),
+                        e.path_duration_s.to_string(),
+                    ]);
+                }
                 if let Some(p) = cfg.processes.simulator.priority {
                     args.extend(["--fifo".into(), p.to_string()]);
                 }
