@@ -43,8 +43,8 @@ struct Cell {
     telemetry: Option<(ControlTelemetryV1, Instant)>,
     /// Arrival and age on arrival (ms, from the bridge's send) of the last second's records.
     arrivals: VecDeque<(Instant, f64)>,
-    /// `[t_s, error_mm, error_deg]`, `t_s` on the desk's clock since it started.
-    history: VecDeque<[f64; 3]>,
+    /// When (since the desk started), error mm, error degrees.
+    history: VecDeque<(Duration, f64, f64)>,
     link: Option<(LinkCountersV1, Instant)>,
     frame: Option<Frame>,
     bad_records: u64,
@@ -202,7 +202,7 @@ impl Cells {
 
     /// A telemetry record that was `age_ms` old on arrival.
     pub fn telemetry(&mut self, cell: &str, t: &ControlTelemetryV1, age_ms: f64, now: Instant) {
-        let t_s = secs(now, self.start);
+        let since = now.saturating_duration_since(self.start);
         let Some(c) = self.entry(cell) else { return };
         c.arrivals.push_back((now, age_ms));
         while c
@@ -215,14 +215,19 @@ impl Cells {
         let due = c
             .history
             .back()
-            .is_none_or(|p| t_s - p[0] >= HISTORY_EVERY.as_secs_f64());
+            .is_none_or(|p| since.saturating_sub(p.0) >= HISTORY_EVERY);
         if due {
-            c.history.push_back([
-                t_s,
+            c.history.push_back((
+                since,
                 norm3(&t.error[..3]) * 1e3,
                 norm3(&t.error[3..]).to_degrees(),
-            ]);
-            while c.history.front().is_some_and(|p| t_s - p[0] > HISTORY_S) {
+            ));
+            let keep = Duration::from_secs_f64(HISTORY_S);
+            while c
+                .history
+                .front()
+                .is_some_and(|p| since.saturating_sub(p.0) > keep)
+            {
                 c.history.pop_front();
             }
         }
@@ -314,7 +319,7 @@ impl Cells {
                     history: c
                         .history
                         .iter()
-                        .map(|p| [p[0] - t_now, p[1], p[2]])
+                        .map(|p| [p.0.as_secs_f64() - t_now, p.1, p.2])
                         .collect(),
                     bad_records: c.bad_records,
                     last_bad: c.last_bad.clone(),
