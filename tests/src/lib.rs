@@ -82,8 +82,64 @@ pub fn binary(name: &str) -> PathBuf {
     p
 }
 
+/// This test process's slot among the end-to-end tests running at once on this machine (0, 1,
+/// ...): a lock file held until the process ends. nextest runs each test in a process of its
+/// own, two at a time on two cores (`.config/nextest.toml`); under `cargo test` a binary's
+/// end-to-end tests run one at a time ([`ONE_AT_A_TIME`]) and the binary holds one slot.
+pub fn slot() -> usize {
+    static SLOT: std::sync::OnceLock<(std::fs::File, usize)> = std::sync::OnceLock::new();
+    SLOT.get_or_init(|| {
+        // SAFETY: getuid(2) has no preconditions.
+        let uid = unsafe { libc::getuid() };
+        let dir = std::env::temp_dir().join(format!("servo-test-slots-{uid}"));
+        std::fs::create_dir_all(&dir).expect("the slots' folder");
+        let open = |k: usize| {
+            std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .open(dir.join(format!("slot-{k}.lock")))
+                .expect("a slot's lock file")
+        };
+        use std::os::fd::AsRawFd;
+        for k in 0..8 {
+            let f = open(k);
+            // SAFETY: flock(2) on a file this process owns.
+            if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0 {
+                return (f, k);
+            }
+        }
+        // More tests at once than slots: share slot 0's cores.
+        (open(0), 0)
+    })
+    .1
+}
+
+/// The embedded configuration's pinning, mirrored for odd slots: camera, vision, the simulator
+/// and the supervisor on core 1, control's real-time thread on core 0. Two end-to-end tests at
+/// once on two cores then put their non-real-time processes on different cores, each beside
+/// the other's real-time thread, instead of both on core 0.
+fn pinned_for_slot(text: String, slot: usize) -> String {
+    if slot % 2 == 0 {
+        return text;
+    }
+    let mut t = text;
+    for section in ["camera", "vision", "simulator", "supervisor"] {
+        t = t.replacen(
+            &format!("[processes.{section}]\ncpu = 0\n"),
+            &format!("[processes.{section}]\ncpu = 1\n"),
+            1,
+        );
+    }
+    t.replacen(
+        "[processes.control]\n# The real-time core. On a deployment, isolate it (isolcpus=1 nohz_full=1 rcu_nocbs=1).\ncpu = 1\n",
+        "[processes.control]\ncpu = 0\n",
+        1,
+    )
+}
+
 /// The embedded configuration with `edit` applied to its text and a unique service prefix,
-/// written into `dir`.
+/// written into `dir`; pinned for this process's [`slot`].
 pub fn config_file(dir: &Path, tag: &str, edit: impl Fn(String) -> String) -> PathBuf {
     let prefix = format!("t{}-{tag}", std::process::id());
     let text = servo_config::DEFAULT_TOML.replacen(
@@ -91,7 +147,7 @@ pub fn config_file(dir: &Path, tag: &str, edit: impl Fn(String) -> String) -> Pa
         &format!("service_prefix = \"{prefix}\""),
         1,
     );
-    let text = edit(text);
+    let text = edit(pinned_for_slot(text, slot()));
     servo_config::SystemConfig::from_toml_str(&text, "test config")
         .expect("the test's configuration is valid");
     let path = dir.join(format!("{tag}.toml"));
@@ -166,4 +222,27 @@ pub fn sim_summary(out: &Path) -> servo_report::SimulatorSummary {
 pub fn misses_by_cause(r: &servo_report::RunReport) -> servo_report::MissCounts {
     r.misses_by_cause()
         .unwrap_or_else(|| panic!("missed replies not attributed: {r:?}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn odd_slots_mirror_the_pinning_of_the_embedded_configuration() {
+        let base = servo_config::DEFAULT_TOML.to_string();
+        assert_eq!(pinned_for_slot(base.clone(), 0), base);
+        let cfg = servo_config::SystemConfig::from_toml_str(&pinned_for_slot(base, 1), "t")
+            .expect("valid");
+        let p = &cfg.processes;
+        assert_eq!(p.control.cpu, Some(0), "control moved to core 0");
+        for (name, cpu) in [
+            ("camera", p.camera.cpu),
+            ("vision", p.vision.cpu),
+            ("simulator", p.simulator.cpu),
+            ("supervisor", p.supervisor.cpu),
+        ] {
+            assert_eq!(cpu, Some(1), "{name} moved to core 1");
+        }
+    }
 }
