@@ -120,7 +120,7 @@ pub fn slot() -> usize {
 /// once on two cores then put their non-real-time processes on different cores, each beside
 /// the other's real-time thread, instead of both on core 0.
 fn pinned_for_slot(text: String, slot: usize) -> String {
-    if slot % 2 == 0 {
+    if slot.is_multiple_of(2) {
         return text;
     }
     let mut t = text;
