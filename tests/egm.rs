@@ -24,6 +24,34 @@ use servo_integration::{ONE_AT_A_TIME, binary, config_file, report, run_with_tim
 
 const TICK_S: f64 = 0.004;
 
+/// `servo demo --robot abb-egm` for `seconds` on `cfg` into `out`, which must end normally, with
+/// no panic in any log; its report.
+fn demo(cfg: &std::path::Path, out: &std::path::Path, seconds: f64) -> servo_report::RunReport {
+    let o = run_with_timeout(
+        Command::new(binary("servo"))
+            .args([
+                "demo",
+                "--robot",
+                "abb-egm",
+                "--duration",
+                &seconds.to_string(),
+            ])
+            .arg("--config")
+            .arg(cfg)
+            .arg("--out")
+            .arg(out),
+        Duration::from_secs(120),
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "servo demo failed:\n{stderr}");
+    no_panic_in_logs(out);
+    let text = std::fs::read_to_string(out.join("egm-sim.log")).unwrap_or_default();
+    assert!(!text.contains("panicked"), "egm-sim.log:\n{text}");
+    let r = report(out);
+    assert!(r.failure.is_none(), "{:?}", r.failure);
+    r
+}
+
 #[test]
 fn the_demo_tracks_at_a_4_ms_tick() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
@@ -33,23 +61,8 @@ fn the_demo_tracks_at_a_4_ms_tick() {
     let cfg = config_file(dir.path(), "egm-demo", |t| {
         t.replacen("motion_start_s = 12.0", "motion_start_s = 5.0", 1)
     });
-    let out = dir.path().join("out");
     let seconds = 12.0;
-    let o = run_with_timeout(
-        Command::new(binary("servo"))
-            .args(["demo", "--robot", "abb-egm", "--duration", "12", "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&out),
-        Duration::from_secs(120),
-    );
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "servo demo failed:\n{stderr}");
-    no_panic_in_logs(&out);
-    let text = std::fs::read_to_string(out.join("egm-sim.log")).unwrap_or_default();
-    assert!(!text.contains("panicked"), "egm-sim.log:\n{text}");
-    let r = report(&out);
-    assert!(r.failure.is_none(), "{:?}", r.failure);
+    let r = demo(&cfg, &dir.path().join("out"), seconds);
 
     // The tick is EGM's: some 3000 cycles in 12 s.
     let ticks = r.alter_ticks.unwrap();
@@ -132,19 +145,7 @@ fn the_demo_tracks_by_path_correction_at_48_ms() {
         "the test's edit of [scenario] no longer matches config/default.toml"
     );
     let out = dir.path().join("out");
-    let o = run_with_timeout(
-        Command::new(binary("servo"))
-            .args(["demo", "--robot", "abb-egm", "--duration", "14", "--config"])
-            .arg(&cfg)
-            .arg("--out")
-            .arg(&out),
-        Duration::from_secs(120),
-    );
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "servo demo failed:\n{stderr}");
-    no_panic_in_logs(&out);
-    let r = report(&out);
-    assert!(r.failure.is_none(), "{:?}", r.failure);
+    let r = demo(&cfg, &out, 14.0);
     // The tick is path correction's: some 290 cycles in 14 s.
     let ticks = r.alter_ticks.unwrap();
     assert!(ticks as f64 >= 14.0 / 0.048 * 0.7, "{ticks} ticks");

@@ -426,25 +426,15 @@ mod tests {
         assert!((t[0].orient[0].abs() - 1.0).abs() < 1e-9);
         assert!((t[1].pos_mm[0] - 10.1).abs() < 1e-6, "{:?}", t[1]);
     }
-}
 
-#[cfg(test)]
-mod path_correction_tests {
-    use nalgebra::Vector3;
-    use servo_egm::{
-        CartesianPose, Header, Inbound, MessageType, Motion, RobotMsg, RobotWriter, parse_inbound,
-    };
-
-    use super::*;
-
-    /// The start pose (500, 0, 800) mm, turned 180 degrees about x (as in the tests above).
-    fn start() -> Transform {
+    /// The start pose of [`robot`]: (500, 0, 800) mm, turned 180 degrees about x.
+    fn start_pose() -> Transform {
         egm_to_transform(&[500.0, 0.0, 800.0], &[0.0, 1.0, 0.0, 0.0]).unwrap()
     }
 
     #[test]
-    fn the_offset_is_the_translation_along_the_start_pose_axes() {
-        let s = start();
+    fn the_path_offset_is_the_translation_along_the_start_pose_axes() {
+        let s = start_pose();
         let moved = WorldCorrection {
             translation: Vector3::new(0.001, 0.002, 0.003),
             rotation: Vector3::zeros(),
@@ -460,6 +450,7 @@ mod path_correction_tests {
 
     #[test]
     fn path_correction_sends_translation_only_and_says_so() {
+        use servo_egm::{Inbound, parse_inbound};
         let cfg = servo_config::link::EgmSection {
             mode: EgmMode::PathCorrection,
             cycle_ms: servo_config::link::EGM_PATH_CORRECTION_MS,
@@ -472,28 +463,6 @@ mod path_correction_tests {
             .unwrap();
         let mut w = RobotWriter::new();
         let mut buf = [0u8; 1024];
-        let mut send = |seqno: u32| {
-            let m = RobotMsg {
-                header: Header {
-                    seqno: Some(seqno),
-                    tm: Some(48 * seqno),
-                    mtype: MessageType::Data,
-                },
-                feedback: Some(Motion {
-                    joints: servo_egm::Joints::from_slice(&[0.0, -90.0, 90.0, 0.0, 90.0, 0.0]),
-                    cartesian: Some(CartesianPose {
-                        pos: Some([500.0, 0.0, 800.0]),
-                        orient: Some([0.0, 1.0, 0.0, 0.0]),
-                        euler: None,
-                    }),
-                    time: None,
-                }),
-                mci_state: Some(MciState::Running),
-                ..Default::default()
-            };
-            let n = w.write(&m, &mut buf).unwrap();
-            ctl.send_to(&buf[..n], to).unwrap();
-        };
         let read = |ctl: &std::net::UdpSocket| {
             let mut b = [0u8; 1024];
             let n = ctl.recv(&mut b).unwrap();
@@ -502,7 +471,7 @@ mod path_correction_tests {
                 other => panic!("not a path correction: {other:?}"),
             }
         };
-        send(1);
+        robot(&mut w, &ctl, to, 1, MciState::Running, &mut buf);
         link.start(servo_rt::monotonic_ns() + 1_000_000_000)
             .unwrap();
         assert_eq!(read(&ctl).pos_mm, [0.0; 3], "the start: no offset");
@@ -511,7 +480,7 @@ mod path_correction_tests {
             rotation: Vector3::new(0.0, 0.0, 0.01),
         };
         for k in 2..=5u32 {
-            send(k);
+            robot(&mut w, &ctl, to, k, MciState::Running, &mut buf);
             assert!(matches!(
                 link.poll(servo_rt::monotonic_ns() + 1_000_000_000),
                 LinkInput::Request { .. }

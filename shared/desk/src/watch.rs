@@ -46,21 +46,30 @@ fn lock(cells: &Mutex<Cells>) -> std::sync::MutexGuard<'_, Cells> {
     cells.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Decodes a record of stream `leaf` and hands it to `apply`, or counts it as bad.
-fn record<T: serde::de::DeserializeOwned>(
-    cells: &Mutex<Cells>,
-    key: &str,
-    bytes: &[u8],
-    apply: impl FnOnce(&mut Cells, &str, Sent<T>, Instant),
-) {
-    let Some(cell) = keys::cell_of(key) else {
-        return;
-    };
-    let now = Instant::now();
-    match Sent::<T>::from_json(key, bytes) {
-        Ok(s) => apply(&mut lock(cells), cell, s, now),
-        Err(e) => lock(cells).bad(cell, format!("{e:#}")),
-    }
+/// Subscribes to stream `leaf` of every cell: each record decoded and handed to `apply`, or
+/// counted as bad on its cell.
+fn records<T: serde::de::DeserializeOwned>(
+    session: &zenoh::Session,
+    cells: &Arc<Mutex<Cells>>,
+    leaf: &str,
+    apply: impl Fn(&mut Cells, &str, Sent<T>, Instant) + Send + Sync + 'static,
+) -> anyhow::Result<Subscriber<()>> {
+    let c = cells.clone();
+    session
+        .declare_subscriber(keys::of("*", leaf))
+        .callback(move |s| {
+            let key = s.key_expr().as_str();
+            let Some(cell) = keys::cell_of(key) else {
+                return;
+            };
+            let now = Instant::now();
+            match Sent::<T>::from_json(key, &s.payload().to_bytes()) {
+                Ok(r) => apply(&mut lock(&c), cell, r, now),
+                Err(e) => lock(&c).bad(cell, format!("{e:#}")),
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("watching the cells' {leaf}: {e}"))
 }
 
 /// Starts watching every cell reachable through `desk`.
@@ -84,42 +93,21 @@ pub fn start(desk: Arc<Desk>, cells: Arc<Mutex<Cells>>) -> anyhow::Result<Watch>
             .map_err(|e| err("the cells' liveliness", e))?,
     );
 
-    let c = cells.clone();
-    subscribers.push(
-        session
-            .declare_subscriber(keys::of("*", "telemetry"))
-            .callback(move |s| {
-                let bytes = s.payload().to_bytes();
-                record(
-                    &c,
-                    s.key_expr().as_str(),
-                    &bytes,
-                    |cells, cell, r: Sent<ControlTelemetryV1>, now| {
-                        let age_ms = unix_ns().saturating_sub(r.unix_ns) as f64 * 1e-6;
-                        cells.telemetry(cell, &r.data, age_ms, now);
-                    },
-                );
-            })
-            .wait()
-            .map_err(|e| err("telemetry", e))?,
-    );
-
-    let c = cells.clone();
-    subscribers.push(
-        session
-            .declare_subscriber(keys::of("*", "link"))
-            .callback(move |s| {
-                let bytes = s.payload().to_bytes();
-                record(
-                    &c,
-                    s.key_expr().as_str(),
-                    &bytes,
-                    |cells, cell, r: Sent<LinkCountersV1>, now| cells.link(cell, &r.data, now),
-                );
-            })
-            .wait()
-            .map_err(|e| err("link counters", e))?,
-    );
+    subscribers.push(records(
+        session,
+        &cells,
+        "telemetry",
+        |cells, cell, r: Sent<ControlTelemetryV1>, now| {
+            let age_ms = unix_ns().saturating_sub(r.unix_ns) as f64 * 1e-6;
+            cells.telemetry(cell, &r.data, age_ms, now);
+        },
+    )?);
+    subscribers.push(records(
+        session,
+        &cells,
+        "link",
+        |cells, cell, r: Sent<LinkCountersV1>, now| cells.link(cell, &r.data, now),
+    )?);
 
     let c = cells.clone();
     subscribers.push(

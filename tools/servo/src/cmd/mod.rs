@@ -19,3 +19,13 @@ pub mod rt_check;
 pub mod simulate;
 pub mod soak;
 pub mod view;
+
+/// A flag raised by Ctrl-C (SIGINT) or SIGTERM, for the commands that run until told to stop.
+pub fn stop_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, std::sync::Arc::clone(&stop))
+            .map_err(|e| anyhow::anyhow!("the signal handler: {e}"))?;
+    }
+    Ok(stop)
+}

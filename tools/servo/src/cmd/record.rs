@@ -7,14 +7,10 @@
 use std::{
     path::PathBuf,
     process::ExitCode,
-    sync::{
-        Arc,
-        atomic::{AtomicBool, Ordering},
-    },
+    sync::atomic::Ordering,
     time::{Duration, Instant},
 };
 
-use anyhow::Context;
 use clap::Args;
 use servo_messages::{ControlTelemetryV1, LinkCountersV1, PoseSampleV1, RobotStateV1};
 use servo_remote::{Desk, Sent, desk::Stream};
@@ -78,10 +74,7 @@ fn drain<T: serde::de::DeserializeOwned>(
 }
 
 pub fn run(a: RecordArgs) -> anyhow::Result<ExitCode> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
-    }
+    let stop = super::stop_flag()?;
     let wait = Duration::from_secs_f64(a.wait_s.max(0.1));
     let desk = Desk::connect(&a.remote, a.zenoh_config.as_deref())?;
     let cell = desk.pick_cell(a.cell.as_deref(), wait)?;

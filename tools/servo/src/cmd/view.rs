@@ -6,14 +6,10 @@
 use std::{
     net::SocketAddr,
     process::ExitCode,
-    sync::{
-        Arc,
-        atomic::{AtomicBool, Ordering},
-    },
+    sync::atomic::Ordering,
     time::{Duration, Instant},
 };
 
-use anyhow::Context;
 use clap::Args;
 use servo_desk::DeskSetup;
 
@@ -46,10 +42,7 @@ pub struct ViewArgs {
 }
 
 pub fn run(a: ViewArgs) -> anyhow::Result<ExitCode> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
-    }
+    let stop = super::stop_flag()?;
     let running = servo_desk::start(&DeskSetup {
         endpoints: a.remote.clone(),
         zenoh_config: a.zenoh_config.clone(),

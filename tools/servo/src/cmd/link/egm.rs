@@ -144,10 +144,7 @@ pub fn run(cfg: &SystemConfig, a: &EgmRun<'_>) -> Result<ExitCode> {
             }
         }
     }
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(sig, std::sync::Arc::clone(&stop))?;
-    }
+    let stop = crate::cmd::stop_flag()?;
     let mut reply_ns = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
     let start = monotonic_ns();
     let end = a.duration_s.map(|d| start + (d * 1e9) as u64);
