@@ -6,7 +6,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup.sh
-cargo build --release --workspace --bins
+# One build of everything the tests need (the binaries they start, the test binaries, the
+# examples cargo test builds too), so that the two cores stay busy to the end of it.
+cargo build --release --workspace --bins --tests --examples
 if cargo nextest --version >/dev/null 2>&1; then
     # Every test in a process of its own, two at a time on two cores (.config/nextest.toml).
     cargo nextest run --release --workspace --no-fail-fast
