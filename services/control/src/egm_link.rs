@@ -349,17 +349,26 @@ mod tests {
         sock.send_to(&buf[..n], to).unwrap();
     }
 
+    /// The link bound on loopback, its address, and the test's controller socket (reads time
+    /// out after a second).
+    fn bound(
+        cfg: &servo_config::link::EgmSection,
+    ) -> (EgmLink, std::net::SocketAddr, std::net::UdpSocket) {
+        let link = EgmLink::bind(cfg).unwrap();
+        let to = link.local_addr().unwrap();
+        let ctl = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        ctl.set_read_timeout(Some(std::time::Duration::from_secs(1)))
+            .unwrap();
+        (link, to, ctl)
+    }
+
     fn run(frame: EgmFrame) -> Vec<PoseTarget> {
         use servo_alloc_count::allocations;
         let cfg = servo_config::link::EgmSection {
             frame,
             ..Default::default()
         };
-        let mut link = EgmLink::bind(&cfg).unwrap();
-        let to = link.local_addr().unwrap();
-        let ctl = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-        ctl.set_read_timeout(Some(std::time::Duration::from_secs(1)))
-            .unwrap();
+        let (mut link, to, ctl) = bound(&cfg);
         let mut w = RobotWriter::new();
         let mut buf = [0u8; 1024];
         let mut targets = vec![];
@@ -456,11 +465,7 @@ mod tests {
             cycle_ms: servo_config::link::EGM_PATH_CORRECTION_MS,
             ..Default::default()
         };
-        let mut link = EgmLink::bind(&cfg).unwrap();
-        let to = link.local_addr().unwrap();
-        let ctl = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-        ctl.set_read_timeout(Some(std::time::Duration::from_secs(1)))
-            .unwrap();
+        let (mut link, to, ctl) = bound(&cfg);
         let mut w = RobotWriter::new();
         let mut buf = [0u8; 1024];
         let read = |ctl: &std::net::UdpSocket| {

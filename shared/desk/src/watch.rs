@@ -4,10 +4,7 @@
 //! A cell that goes away stays on the page, marked down, until it comes back.
 
 use std::{
-    sync::{
-        Arc, Mutex,
-        atomic::{AtomicBool, Ordering},
-    },
+    sync::{Arc, Mutex, mpsc},
     thread::JoinHandle,
     time::{Duration, Instant},
 };
@@ -27,13 +24,14 @@ const ASK_TIMEOUT: Duration = Duration::from_millis(1500);
 #[derive(Debug)]
 pub struct Watch {
     _subscribers: Vec<Subscriber<()>>,
-    stop: Arc<AtomicBool>,
+    /// Dropped (closed) to stop the status thread at once, even mid-wait.
+    stop: Option<mpsc::Sender<()>>,
     poller: Option<JoinHandle<()>>,
 }
 
 impl Drop for Watch {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
+        drop(self.stop.take());
         if let Some(p) = self.poller.take() {
             let _ = p.join();
         }
@@ -123,28 +121,26 @@ pub fn start(desk: Arc<Desk>, cells: Arc<Mutex<Cells>>) -> anyhow::Result<Watch>
             .map_err(|e| err("frames", e))?,
     );
 
-    let stop = Arc::new(AtomicBool::new(false));
-    let poller = {
-        let stop = stop.clone();
-        std::thread::Builder::new()
-            .name("desk-status".into())
-            .spawn(move || poll(&desk, &cells, &stop))?
-    };
+    let (stop, stopped) = mpsc::channel();
+    let poller = std::thread::Builder::new()
+        .name("desk-status".into())
+        .spawn(move || poll(&desk, &cells, &stopped))?;
     Ok(Watch {
         _subscribers: subscribers,
-        stop,
+        stop: Some(stop),
         poller: Some(poller),
     })
 }
 
 /// Asks every cell that is up for its info (until it has it) and its status, every
-/// [`STATUS_EVERY`], until `stop`.
-fn poll(desk: &Desk, cells: &Mutex<Cells>, stop: &AtomicBool) {
-    while !stop.load(Ordering::Relaxed) {
+/// [`STATUS_EVERY`], until `stopped` closes.
+fn poll(desk: &Desk, cells: &Mutex<Cells>, stopped: &mpsc::Receiver<()>) {
+    let closed = || matches!(stopped.try_recv(), Err(mpsc::TryRecvError::Disconnected));
+    loop {
         let round = Instant::now();
         let up = lock(cells).up();
         for (cell, needs_info) in up {
-            if stop.load(Ordering::Relaxed) {
+            if closed() {
                 return;
             }
             if needs_info && let Ok(i) = desk.info(&cell, ASK_TIMEOUT) {
@@ -155,9 +151,10 @@ fn poll(desk: &Desk, cells: &Mutex<Cells>, stop: &AtomicBool) {
                 .map_err(|e| format!("{e:#}"));
             lock(cells).status(&cell, s, Instant::now());
         }
-        // The rest of the second, in short naps so that a stop is prompt.
-        while round.elapsed() < STATUS_EVERY && !stop.load(Ordering::Relaxed) {
-            std::thread::sleep(Duration::from_millis(50));
+        // The rest of the second, or until the watch is dropped.
+        let rest = STATUS_EVERY.saturating_sub(round.elapsed());
+        if let Err(mpsc::RecvTimeoutError::Disconnected) = stopped.recv_timeout(rest) {
+            return;
         }
     }
 }
