@@ -102,7 +102,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         .map_err(anyhow::Error::msg)?;
     let mut faulty_frames = 0u64;
     // With `on_refused = "stop"` a refusal is an error here; with "degrade" it is reported.
-    let report = servo_rt::apply(&cfg.processes.camera)?;
+    let report = cfg.processes.camera.rt_setup().apply()?;
     if !report.complete() {
         eprintln!(
             "servo-camera: real-time setup incomplete: {}",

@@ -422,7 +422,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         .name("control-rt".into())
         .stack_size(1 << 20)
         .spawn(move || {
-            let report = servo_rt::apply(&rt_cfg.processes.control);
+            let report = rt_cfg.processes.control.rt_setup().apply();
             // `apply` already fails on a refusal when `on_refused = "stop"`.
             if report.is_err() {
                 let _ = report_tx.send((report, Ok(())));

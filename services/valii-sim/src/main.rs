@@ -394,7 +394,7 @@ fn run() -> Result<()> {
         None => None,
     };
     if !args.no_rt {
-        match servo_rt::setup::apply(&cfg.processes.simulator) {
+        match cfg.processes.simulator.rt_setup().apply() {
             Ok(r) if !r.complete() => eprintln!(
                 "valii-sim: notice: running without {}",
                 r.refusals.join(", ")

@@ -78,7 +78,7 @@ fn estimator_code(k: EstimatorKind) -> u32 {
 fn run(args: Args) -> anyhow::Result<()> {
     let cfg = SystemConfig::load(args.config.as_deref())?;
     // With `on_refused = "stop"` a refusal is an error here; with "degrade" it is reported.
-    let report = servo_rt::apply(&cfg.processes.vision)?;
+    let report = cfg.processes.vision.rt_setup().apply()?;
     if !report.complete() {
         eprintln!(
             "servo-vision: real-time setup incomplete: {}",

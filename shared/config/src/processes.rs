@@ -5,15 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Issue, Validate, validate::range_i64};
 
-/// What a process does when mlockall, pinning or SCHED_FIFO is refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum OnRefused {
-    /// Report it and run without it (the simulated default).
-    Degrade,
-    /// Report it and exit with an error (a real arm).
-    Stop,
-}
+pub use servo_rt::OnRefused;
 
 /// One process.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -44,6 +36,11 @@ impl Default for ProcessSection {
 }
 
 impl ProcessSection {
+    /// The real-time steps this section asks for; `.apply()` them on the thread to set up.
+    pub fn rt_setup(&self) -> servo_rt::RtSetup {
+        servo_rt::RtSetup::requested(self.lock_memory, self.cpu, self.priority, self.on_refused)
+    }
+
     fn rt(cpu: usize, priority: i32) -> Self {
         Self {
             cpu: Some(cpu),

@@ -28,5 +28,5 @@ pub use error::{RtError, RtStep};
 pub use memory::{lock_memory, prefault_stack, unlock_memory};
 pub use pm_qos::CpuLatencyGuard;
 pub use sched::{pin_to_cpu, set_fifo, set_normal};
-pub use setup::{RtReport, RtSetup, apply};
+pub use setup::{OnRefused, RtReport, RtSetup};
 pub use timer::{PeriodicTimer, Wake};

@@ -5,11 +5,22 @@
 //! mlockall + mallopt, stack prefault, pinning, SCHED_FIFO (last, so the setup itself does not
 //! run at real-time priority on a shared core).
 
-use servo_config::processes::{OnRefused, ProcessSection};
+use serde::{Deserialize, Serialize};
 
 use crate::{
     RtError, lock_memory, memory::DEFAULT_PREFAULT_BYTES, pin_to_cpu, prefault_stack, set_fifo,
 };
+
+/// What a process does when mlockall, pinning or SCHED_FIFO is refused (the configuration's
+/// `processes.<name>.on_refused`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OnRefused {
+    /// Report it and run without it (the simulated default).
+    Degrade,
+    /// Report it and exit with an error (a real arm).
+    Stop,
+}
 
 /// What to apply.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -59,16 +70,21 @@ impl RtReport {
 }
 
 impl RtSetup {
-    /// The steps a process section asks for, with the default stack prefault when any
-    /// real-time step is requested.
-    pub fn from_section(section: &ProcessSection) -> Self {
-        let any_rt = section.lock_memory || section.priority.is_some();
+    /// The steps a process asks for, with the default stack prefault when any real-time step is
+    /// requested.
+    pub fn requested(
+        lock_memory: bool,
+        cpu: Option<usize>,
+        priority: Option<i32>,
+        on_refused: OnRefused,
+    ) -> Self {
+        let any_rt = lock_memory || priority.is_some();
         Self {
-            lock_memory: section.lock_memory,
+            lock_memory,
             prefault_stack_bytes: if any_rt { DEFAULT_PREFAULT_BYTES } else { 0 },
-            cpu: section.cpu,
-            priority: section.priority,
-            on_refused: section.on_refused,
+            cpu,
+            priority,
+            on_refused,
         }
     }
 
@@ -108,28 +124,21 @@ impl RtSetup {
     }
 }
 
-/// [`RtSetup::from_section`] then [`RtSetup::apply`].
-pub fn apply(section: &ProcessSection) -> Result<RtReport, RtError> {
-    RtSetup::from_section(section).apply()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn section(cpu: Option<usize>, priority: Option<i32>, on_refused: OnRefused) -> ProcessSection {
-        ProcessSection {
-            enabled: true,
-            cpu,
-            priority,
-            lock_memory: false,
-            on_refused,
-        }
+    fn apply(setup: RtSetup) -> Result<RtReport, RtError> {
+        setup.apply()
+    }
+
+    fn section(cpu: Option<usize>, priority: Option<i32>, on_refused: OnRefused) -> RtSetup {
+        RtSetup::requested(false, cpu, priority, on_refused)
     }
 
     #[test]
     fn degrade_notes_a_missing_core_and_goes_on() {
-        let r = std::thread::spawn(|| apply(&section(Some(4000), None, OnRefused::Degrade)))
+        let r = std::thread::spawn(|| apply(section(Some(4000), None, OnRefused::Degrade)))
             .join()
             .expect("thread");
         let report = r.expect("degrade never fails on a refusal");
@@ -149,7 +158,7 @@ mod tests {
 
     #[test]
     fn stop_returns_the_refusal() {
-        let r = std::thread::spawn(|| apply(&section(Some(4000), None, OnRefused::Stop)))
+        let r = std::thread::spawn(|| apply(section(Some(4000), None, OnRefused::Stop)))
             .join()
             .expect("thread");
         assert!(
@@ -160,7 +169,7 @@ mod tests {
 
     #[test]
     fn a_bad_priority_is_an_error_even_when_degrading() {
-        let r = std::thread::spawn(|| apply(&section(None, Some(150), OnRefused::Degrade)))
+        let r = std::thread::spawn(|| apply(section(None, Some(150), OnRefused::Degrade)))
             .join()
             .expect("thread");
         assert!(
@@ -172,7 +181,7 @@ mod tests {
     #[test]
     fn fifo_and_pinning_take_effect_or_are_reported() {
         let r = std::thread::spawn(|| {
-            let r = apply(&section(Some(0), Some(20), OnRefused::Degrade));
+            let r = apply(section(Some(0), Some(20), OnRefused::Degrade));
             (r, crate::sched::fifo_priority())
         })
         .join()

@@ -269,7 +269,7 @@ fn drive(a: &LinkArgs, cfg: &SystemConfig, port: &str) -> Result<ExitCode> {
         None => None,
     };
     if !a.no_rt {
-        match servo_rt::setup::apply(&cfg.processes.control) {
+        match cfg.processes.control.rt_setup().apply() {
             Ok(r) => eprintln!("servo link: real-time setup: {}", r.summary()),
             Err(e) => {
                 eprintln!("servo link: notice: real-time setup refused ({e}); running without it")

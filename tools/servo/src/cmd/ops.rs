@@ -114,25 +114,6 @@ pub fn status(a: StatusArgs) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&s)?);
         return Ok(ExitCode::SUCCESS);
     }
-    print_status(&s);
+    print!("{s}");
     Ok(ExitCode::SUCCESS)
-}
-
-/// `servo status`'s table of a system.
-pub fn print_status(s: &SystemStatus) {
-    println!(
-        "running {:.1} s | ALTER tick {} | pose samples {} | missed replies {} | rejected frames {}{}",
-        s.t_s,
-        s.tick,
-        s.pose_samples,
-        s.missed_replies,
-        s.rejected_frames,
-        if s.holding { " | HOLDING" } else { "" }
-    );
-    println!("{:<11} {:>8} {:>9}", "process", "pid", "restarts");
-    for p in &s.processes {
-        let pid = p.pid.map_or("-".to_string(), |p| p.to_string());
-        println!("{:<11} {pid:>8} {:>9}", p.name, p.restarts);
-    }
-    println!("last second: {}", s.last_second);
 }

@@ -121,7 +121,7 @@ fn print_cell(info: &CellInfo, s: &SystemStatus) {
             "read-only"
         }
     );
-    super::ops::print_status(s);
+    print!("{s}");
 }
 
 /// `servo status --remote`.

@@ -114,7 +114,7 @@ pub fn run(cfg: &SystemConfig, a: &RsiRun<'_>) -> Result<ExitCode> {
     };
     // After the simulator started, so that it does not inherit the real-time placement.
     if !a.no_rt {
-        match servo_rt::setup::apply(&cfg.processes.control) {
+        match cfg.processes.control.rt_setup().apply() {
             Ok(r) => eprintln!("servo link: real-time setup: {}", r.summary()),
             Err(e) => {
                 eprintln!("servo link: notice: real-time setup refused ({e}); running without it")

@@ -43,7 +43,7 @@ pub use run::{Mode, Run, RunOptions, run};
 /// recorder, the tap) where `processes.supervisor` says, off the real-time core. A refusal is
 /// printed, never fatal: the supervisor is not real-time.
 pub fn keep_off_rt_core(cfg: &servo_config::SystemConfig) {
-    match servo_rt::apply(&cfg.processes.supervisor) {
+    match cfg.processes.supervisor.rt_setup().apply() {
         Ok(r) if !r.complete() => eprintln!("servo: supervisor placement: {}", r.summary()),
         Ok(_) => {}
         Err(e) => eprintln!("servo: supervisor placement: {e}"),

@@ -36,6 +36,28 @@ pub struct SystemStatus {
     pub processes: Vec<ProcessState>,
 }
 
+/// The operator's table: one line of counters, one row per process, the last second.
+impl std::fmt::Display for SystemStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "running {:.1} s | ALTER tick {} | pose samples {} | missed replies {} | rejected frames {}{}",
+            self.t_s,
+            self.tick,
+            self.pose_samples,
+            self.missed_replies,
+            self.rejected_frames,
+            if self.holding { " | HOLDING" } else { "" }
+        )?;
+        writeln!(f, "{:<11} {:>8} {:>9}", "process", "pid", "restarts")?;
+        for p in &self.processes {
+            let pid = p.pid.map_or("-".to_string(), |p| p.to_string());
+            writeln!(f, "{:<11} {pid:>8} {:>9}", p.name, p.restarts)?;
+        }
+        writeln!(f, "last second: {}", self.last_second)
+    }
+}
+
 impl From<&StatusV1> for SystemStatus {
     fn from(s: &StatusV1) -> Self {
         let p = |name: &str, p: ProcessStatusV1| ProcessState {
