@@ -12,9 +12,11 @@
 //!   spread over the 28 ms ticks; our tracking controller on the same interface.
 //! - [`sim`]: the design model, the multi-rate six-coordinate simulation, scenarios and metrics.
 //!
-//! The real-time process (`safety`, `arm_guard`, `arming`, `arm_pose`, `rt_loop`, `main.rs`) is
-//! built on
-//! [`ControlCore`].
+//! The real-time process is built on [`ControlCore`]: `rt_loop` (the loop, one tick per request),
+//! `safety`, `arm_guard`, `arming` and `arm_pose` (what bounds and re-bases it), the links it
+//! drives (`valii_link`, `rsi_link`, `egm_link`, all [`rt_loop::AlterLink`]s), `rt_thread` (the
+//! real-time thread from setup to the loop's end), `ipc_thread` (iceoryx2 and the files, off the
+//! real-time thread), `summary` (`control-summary.json`); `main.rs` starts and joins them.
 
 pub mod adaptive_gain;
 pub mod alter_wire;
@@ -25,14 +27,18 @@ pub mod design;
 pub mod discrete;
 pub mod egm_link;
 pub mod error;
+pub mod ipc_thread;
 pub mod motion_models;
 pub mod object_motion;
 pub mod poly;
 pub mod rsi_link;
 pub mod rt_loop;
+pub mod rt_thread;
 pub mod safety;
 pub mod sim;
 pub mod six_axis;
+pub mod summary;
+pub mod valii_link;
 
 pub use error::ControlError;
 pub use six_axis::{ControlCore, CoreStatus, Law, WorldCorrection};
