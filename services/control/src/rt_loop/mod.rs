@@ -13,6 +13,8 @@
 //! (`rtrb`, [`SampleSink`]) that drop and count when full, and the pose arrives through a
 //! wait-free triple buffer. iceoryx2, logging and files are other threads' work.
 
+mod request;
+
 use std::sync::{
     Arc,
     atomic::{AtomicBool, AtomicU64, Ordering},
@@ -22,18 +24,16 @@ use servo_config::SystemConfig;
 use servo_geometry::Transform;
 use servo_latency::{MetricId, SampleSink};
 use servo_link::where_answer::WhereReading;
-use servo_messages::{
-    ArmReadingV1, ControlTelemetryV1, LinkCountersV1, PoseSampleV1, PoseV1, telemetry_flags,
-};
+use servo_messages::{ArmReadingV1, ControlTelemetryV1, LinkCountersV1, PoseSampleV1, PoseV1};
 use servo_report::AlterEnd;
 use servo_scenario::Scenario;
 
 use crate::{
     ControlCore, WorldCorrection,
-    arm_guard::{ArmGuard, ArmLimit, ArmMargins},
+    arm_guard::{ArmGuard, ArmMargins},
     arm_pose::{self, DriftStats, WherePoll},
     arming::{ArmRequest, Fade},
-    safety::{GateVerdict, PoseGate, SafetyLimits},
+    safety::{PoseGate, SafetyLimits},
 };
 
 /// What the link reported, as the loop needs it.
@@ -181,8 +181,10 @@ pub struct RtLoop<L: AlterLink> {
     last_sample: Option<(u32, u64)>,
     last_pose_ns: u64,
     /// The request of the current coast's first tick (0: not coasting).
-    coast_from_ns: u64,
-    last_request_ns: u64,
+    /// When the coast under way began (`None`: not coasting).
+    coast_from_ns: Option<u64>,
+    /// When the last request came (`None`: none yet).
+    last_request_ns: Option<u64>,
     last_error: [f64; 6],
     last_desired_step: f64,
     /// The wire's 16-bit tick of the last request, and the count since the start it unwraps to
@@ -227,14 +229,14 @@ pub struct WaitEvidence {
 const IDLE_WAIT_NS: u64 = 50_000_000;
 
 /// The deadline of the loop's next wait, begun at `now` (CLOCK_MONOTONIC ns), given when the
-/// last request came (0: none yet) and the tick: until `lead` before the next request is due,
+/// last request came (`None`: none yet) and the tick: until `lead` before the next request is due,
 /// then in slices until two ticks past it, so that a thread kept off its core around a
 /// request's arrival wakes late past a deadline of its own and the delay is measured; waits of
 /// [`IDLE_WAIT_NS`] otherwise (before ALTER, a silent link).
-pub fn wait_deadline(now: u64, last_request_ns: u64, tick_ns: u64) -> u64 {
-    if last_request_ns == 0 || tick_ns == 0 {
+pub fn wait_deadline(now: u64, last_request_ns: Option<u64>, tick_ns: u64) -> u64 {
+    let Some(last_request_ns) = last_request_ns.filter(|_| tick_ns > 0) else {
         return now + IDLE_WAIT_NS;
-    }
+    };
     let expected = last_request_ns + tick_ns;
     let lead = (tick_ns / 4).min(3_000_000);
     let slice = (tick_ns / 8).clamp(100_000, 1_000_000);
@@ -332,8 +334,8 @@ impl<L: AlterLink> RtLoop<L> {
             history_next: 0,
             last_sample: None,
             last_pose_ns: 0,
-            coast_from_ns: 0,
-            last_request_ns: 0,
+            coast_from_ns: None,
+            last_request_ns: None,
             last_error: [0.0; 6],
             last_desired_step: f64::NEG_INFINITY,
             last_wire_tick: None,
@@ -472,8 +474,8 @@ impl<L: AlterLink> RtLoop<L> {
     /// ended (clean also when `stop` ended it).
     pub fn run(&mut self, now_ns: impl Fn() -> u64) -> AlterEnd {
         let mut end = AlterEnd::Clean;
-        // When the thread last stopped listening to the link (0: not yet).
-        let mut deaf_from = 0u64;
+        // When the thread last stopped listening to the link (`None`: not yet).
+        let mut deaf_from = None;
         while !self.stop.load(Ordering::Relaxed) {
             let from = now_ns();
             let deadline = wait_deadline(from, self.last_request_ns, self.tick_ns);
@@ -486,16 +488,16 @@ impl<L: AlterLink> RtLoop<L> {
                     late,
                 } => {
                     self.wait = WaitEvidence {
-                        deaf_from_ns: if deaf_from == 0 { from } else { deaf_from },
+                        deaf_from_ns: deaf_from.unwrap_or(from),
                         from_ns: from,
                         until_ns: deadline,
                     };
                     // Deaf from the read (or from the deadline, when that read came late).
-                    deaf_from = received_ns.min(deadline);
+                    deaf_from = Some(received_ns.min(deadline));
                     self.on_request(tick, received_ns, late, &now_ns);
                     continue;
                 }
-                _ => deaf_from = woke.min(deadline),
+                _ => deaf_from = Some(woke.min(deadline)),
             }
             match input {
                 LinkInput::Request { .. } => {}
@@ -510,8 +512,9 @@ impl<L: AlterLink> RtLoop<L> {
                 LinkInput::Idle | LinkInput::Other => {
                     // A line that stays silent after ALTER began (a dead peer, a link that
                     // cannot recover) is a lost link: report it rather than wait for ever.
-                    if self.last_request_ns != 0
-                        && now_ns().saturating_sub(self.last_request_ns) > self.silence_limit_ns
+                    if self
+                        .last_request_ns
+                        .is_some_and(|t| now_ns().saturating_sub(t) > self.silence_limit_ns)
                     {
                         self.counters.link_silent.store(1, Ordering::Relaxed);
                         end = AlterEnd::Lost;
@@ -522,222 +525,6 @@ impl<L: AlterLink> RtLoop<L> {
         }
         self.link.end_alter();
         end
-    }
-
-    fn on_request(&mut self, tick: u16, received_ns: u64, late: bool, now_ns: &impl Fn() -> u64) {
-        self.tick_count = unwrap_tick(self.last_wire_tick, self.tick_count, tick);
-        self.last_wire_tick = Some(tick);
-        let reading = self.take_arm_reading();
-        let c = &self.counters;
-        c.requests.fetch_add(1, Ordering::Relaxed);
-        if late {
-            c.missed_replies.fetch_add(1, Ordering::Relaxed);
-            // The controller applied nothing of the last reply: neither does the model.
-            if let Some((i, before)) = self.last_step.take()
-                && self.undo_missed
-            {
-                self.history[i].1 = before;
-                self.w_h_g = before;
-                self.link.last_missed();
-            }
-        }
-        self.last_step = None;
-        if self.last_request_ns != 0 {
-            let period = received_ns.saturating_sub(self.last_request_ns);
-            self.latency.record(
-                self.metrics.tick_jitter,
-                period.abs_diff(self.tick_ns).max(1),
-            );
-        }
-        self.last_request_ns = received_ns;
-        let now_s = received_ns.saturating_sub(self.epoch_ns) as f64 * 1e-9;
-        let mut flags = if late { telemetry_flags::LATE } else { 0u32 };
-        if reading {
-            flags |= telemetry_flags::ARM_READING;
-        }
-
-        // The desired pose of the run's program.
-        let step = self
-            .scenario
-            .step_times()
-            .filter(|t| *t <= now_s)
-            .fold(f64::NEG_INFINITY, f64::max);
-        if step != self.last_desired_step {
-            self.last_desired_step = step;
-            let h_d = self.scenario.desired_at(now_s);
-            self.core.set_desired(&h_d);
-        }
-
-        // The newest pose sample.
-        let s = *self.poses.read();
-        let mut pose_capture_ns = 0;
-        if Some((s.source_id, s.sequence)) != self.last_sample && s.publish_ns != 0 {
-            self.last_sample = Some((s.source_id, s.sequence));
-            if s.is_ok() {
-                let c_h_o = s.c_h_o.to_transform();
-                match self.gate.check(&c_h_o, s.capture_ns) {
-                    GateVerdict::Accept => {
-                        let w_h_g_cap = self.pose_at(s.capture_ns);
-                        let cap_s = s.capture_ns.saturating_sub(self.epoch_ns) as f64 * 1e-9;
-                        if self.core.on_pose(&c_h_o, &w_h_g_cap, cap_s, now_s) {
-                            flags |= telemetry_flags::NEW_POSE;
-                            self.last_pose_ns = s.capture_ns;
-                            pose_capture_ns = s.capture_ns;
-                            c.poses_used.fetch_add(1, Ordering::Relaxed);
-                            let err = servo_geometry::camera_motion(&c_h_o, self.core.desired());
-                            let (t, r) = servo_geometry::parts(&err);
-                            self.last_error = [t[0], t[1], t[2], r[0], r[1], r[2]];
-                            self.latency.record(
-                                self.metrics.pose_age,
-                                received_ns.saturating_sub(s.capture_ns).max(1),
-                            );
-                            self.latency.record(
-                                self.metrics.vision,
-                                s.publish_ns.saturating_sub(s.capture_ns).max(1),
-                            );
-                            self.latency.record(
-                                self.metrics.frame_transport,
-                                s.frame_receive_ns.saturating_sub(s.frame_publish_ns).max(1),
-                            );
-                        }
-                    }
-                    GateVerdict::Outlier => {
-                        flags |= telemetry_flags::OUTLIER;
-                        c.outliers.fetch_add(1, Ordering::Relaxed);
-                    }
-                    GateVerdict::Confirming => {}
-                }
-            } else {
-                c.poses_rejected_frames.fetch_add(1, Ordering::Relaxed);
-            }
-        }
-        // No fresh pose for the timeout: coast along the estimated motion while the core
-        // allows, then hold. Either way what it asks goes through the limits below.
-        let mut coasting = false;
-        if received_ns.saturating_sub(self.last_pose_ns) > self.pose_timeout_ns {
-            flags |= telemetry_flags::HOLDING;
-            c.holding_ticks.fetch_add(1, Ordering::Relaxed);
-            coasting = self.core.no_fresh_pose(now_s);
-        }
-        if coasting {
-            flags |= telemetry_flags::COASTING;
-            c.coasting_ticks.fetch_add(1, Ordering::Relaxed);
-            if self.coast_from_ns == 0 {
-                self.coast_from_ns = received_ns.max(1);
-                c.coasts.fetch_add(1, Ordering::Relaxed);
-            }
-            let us = (received_ns.saturating_sub(self.coast_from_ns) + self.tick_ns) / 1000;
-            c.longest_coast_us.fetch_max(us, Ordering::Relaxed);
-        } else {
-            self.coast_from_ns = 0;
-        }
-
-        // Arming: the share of the law's correction that reaches the arm. The law starts from
-        // the present when the share rises from zero.
-        let fade = self.fade.step(self.arm_request.armed());
-        if fade.started {
-            self.core.reset();
-        }
-        if fade.share > 0.0 {
-            flags |= telemetry_flags::ARMED;
-            c.armed_ticks.fetch_add(1, Ordering::Relaxed);
-        }
-
-        // The law, the limits, the arm's own limits, the reply.
-        let arm_now = self.pose_at(received_ns);
-        let raw = self.core.tick(now_s, &arm_now);
-        let asked = WorldCorrection {
-            translation: raw.translation * fade.share,
-            rotation: raw.rotation * fade.share,
-        };
-        let (out, limited) = self.limits.limit(&asked, &self.w_h_g);
-        if limited.any() {
-            flags |= telemetry_flags::CLIPPED;
-            c.clipped.fetch_add(1, Ordering::Relaxed);
-        }
-        if limited.change_limited {
-            c.change_limited.fetch_add(1, Ordering::Relaxed);
-        }
-        if limited.workspace_clipped {
-            c.cut_workspace.fetch_add(1, Ordering::Relaxed);
-        }
-        let (out, arm_limit) = self.guard.bound(&out, &self.w_h_g);
-        if let Some(why) = arm_limit {
-            // What is sent is what the next tick's change is measured from.
-            self.limits.sent(&out);
-            flags |= telemetry_flags::ARM_LIMIT;
-            let counter = match why {
-                ArmLimit::JointLimit => &c.cut_joint_limit,
-                ArmLimit::Singularity => &c.cut_singularity,
-                ArmLimit::Orientation => &c.cut_orientation,
-            };
-            counter.fetch_add(1, Ordering::Relaxed);
-        }
-        let sent = self.link.reply(tick, &out);
-        let ok = sent.is_some();
-        // The model adds what the controller will make of the counts sent.
-        let out = sent.unwrap_or_default();
-        let reply_ns = now_ns();
-        if ok {
-            c.replies.fetch_add(1, Ordering::Relaxed);
-        } else {
-            c.reply_failures.fetch_add(1, Ordering::Relaxed);
-        }
-        // The arm's pose from the controller, asked in the gap the reply leaves.
-        let tick_start = received_ns.saturating_sub(self.request_wire_ns);
-        if ok
-            && self
-                .where_poll
-                .after_reply(reply_ns, self.tick_count, tick_start, received_ns)
-                .is_some()
-            && !self.link.ask_arm_pose()
-        {
-            self.where_poll.not_sent();
-        }
-        self.latency.record(
-            self.metrics.reply,
-            reply_ns.saturating_sub(received_ns).max(1),
-        );
-        c.max_step_um
-            .fetch_max((out.translation.norm() * 1e6) as u64, Ordering::Relaxed);
-        c.max_step_urad
-            .fetch_max((out.rotation.norm() * 1e6) as u64, Ordering::Relaxed);
-
-        let before = self.w_h_g;
-        self.w_h_g = out.apply(&self.w_h_g);
-        // This tick's correction is applied when the next tick begins; the arm follows it with
-        // its lag.
-        self.history[self.history_next] = (tick_start + self.tick_ns + ARM_LAG_NS, self.w_h_g);
-        if ok {
-            self.last_step = Some((self.history_next, before));
-        }
-        self.history_next = (self.history_next + 1) % HISTORY;
-
-        let v = out.as_vector();
-        let record = ControlTelemetryV1 {
-            tick: self.tick_count,
-            request_ns: received_ns,
-            reply_ns,
-            pose_capture_ns,
-            error: self.last_error,
-            correction: [v[0], v[1], v[2], v[3], v[4], v[5]],
-            w_h_g: PoseV1::from(&self.w_h_g),
-            flags,
-            poses_used: c.poses_used.load(Ordering::Relaxed) as u32,
-            arm_drift: self.drift.last,
-            deaf_from_ns: self.wait.deaf_from_ns,
-            wait_from_ns: self.wait.from_ns,
-            wait_until_ns: self.wait.until_ns,
-        };
-        if self.telemetry.push(record).is_err() {
-            c.telemetry_dropped.fetch_add(1, Ordering::Relaxed);
-        }
-        if self.tick_count.is_multiple_of(self.link_counters_every) {
-            let mut lc = self.link.counters();
-            lc.tick = self.tick_count;
-            // A full queue (the IPC thread stalled) drops this copy; the next one has the totals.
-            let _ = self.link_counters.push(lc);
-        }
     }
 }
 
@@ -751,20 +538,20 @@ mod tests {
     fn the_loop_wakes_on_its_own_deadline_before_the_request_is_due_then_in_slices() {
         let tick = 28 * MS;
         // Before the first request: long waits.
-        assert_eq!(wait_deadline(5 * MS, 0, tick), 5 * MS + IDLE_WAIT_NS);
+        assert_eq!(wait_deadline(5 * MS, None, tick), 5 * MS + IDLE_WAIT_NS);
         // The last request at 100 ms: the next is due at 128 ms; wake 3 ms before it.
-        assert_eq!(wait_deadline(101 * MS, 100 * MS, tick), 125 * MS);
+        assert_eq!(wait_deadline(101 * MS, Some(100 * MS), tick), 125 * MS);
         // From there on, 1 ms slices until two ticks past it.
-        assert_eq!(wait_deadline(125 * MS, 100 * MS, tick), 126 * MS);
-        assert_eq!(wait_deadline(150 * MS, 100 * MS, tick), 151 * MS);
+        assert_eq!(wait_deadline(125 * MS, Some(100 * MS), tick), 126 * MS);
+        assert_eq!(wait_deadline(150 * MS, Some(100 * MS), tick), 151 * MS);
         // A silent link: long waits again.
         assert_eq!(
-            wait_deadline(190 * MS, 100 * MS, tick),
+            wait_deadline(190 * MS, Some(100 * MS), tick),
             190 * MS + IDLE_WAIT_NS
         );
         // A 4 ms tick (RSI): a quarter of it ahead, slices of half a millisecond.
-        assert_eq!(wait_deadline(MS, MS, 4 * MS), 4 * MS);
-        assert_eq!(wait_deadline(4 * MS, MS, 4 * MS), 4 * MS + MS / 2);
+        assert_eq!(wait_deadline(MS, Some(MS), 4 * MS), 4 * MS);
+        assert_eq!(wait_deadline(4 * MS, Some(MS), 4 * MS), 4 * MS + MS / 2);
     }
 
     #[test]
