@@ -85,7 +85,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     let port = args.port.clone().unwrap_or_else(|| cfg.link.port.clone());
     let robot = cfg.link.robot;
     // RSI and EGM listen on `link.rsi.listen` / `link.egm.listen`: no serial port.
-    let udp = robot != servo_config::link::Robot::Valii;
+    let udp = robot.is_udp();
     if port == "sim" && !udp {
         bail!(
             "link.port is \"sim\": start the control process through `servo up` or `servo demo`, or pass --port PATH"
@@ -275,10 +275,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     if udp {
         eprintln!(
             "servo-control: {} at {} ms, controller {:?}",
-            match robot {
-                servo_config::link::Robot::AbbEgm => "ABB EGM",
-                _ => "KUKA RSI",
-            },
+            robot.label(),
             cfg.tick_ms(),
             cfg.control.controller
         );

@@ -125,7 +125,7 @@ pub fn run(p: RtThreadParts, started: mpsc::Sender<StartReport>) -> Option<RtEnd
                 Ok(l) => l,
                 Err(e) => return fail(started, udp(e)),
             };
-            announce("egm", link.local_addr());
+            announce(Robot::AbbEgm.protocol(), link.local_addr());
             match link.start(monotonic_ns() + 30_000_000_000) {
                 Ok(pose) => {
                     let _ = started.send(Ok(report));
@@ -139,7 +139,7 @@ pub fn run(p: RtThreadParts, started: mpsc::Sender<StartReport>) -> Option<RtEnd
                 Ok(l) => l,
                 Err(e) => return fail(started, udp(e)),
             };
-            announce("rsi", link.local_addr());
+            announce(Robot::KukaRsi.protocol(), link.local_addr());
             match link.start(monotonic_ns() + 30_000_000_000) {
                 Ok(pose) => {
                     let _ = started.send(Ok(report));

@@ -203,7 +203,13 @@ pub enum Robot {
     AbbEgm,
 }
 
+/// What differs per robot and is known from its name alone; what needs its section is on
+/// [`LinkSection`] (the tick, the silence limit). The supervisor's `backend` module adds the
+/// simulator's arguments and summary.
 impl Robot {
+    /// Every robot, in the order the docs list them.
+    pub const ALL: [Robot; 3] = [Robot::Valii, Robot::KukaRsi, Robot::AbbEgm];
+
     /// The name as written in the configuration and on the command line.
     pub fn name(self) -> &'static str {
         match self {
@@ -211,6 +217,54 @@ impl Robot {
             Robot::KukaRsi => "kuka-rsi",
             Robot::AbbEgm => "abb-egm",
         }
+    }
+
+    /// The robot from its configuration name.
+    pub fn from_name(name: &str) -> Option<Robot> {
+        Robot::ALL.into_iter().find(|r| r.name() == name)
+    }
+
+    /// The protocol's short name: control's announcement (`rsi udp ADDR:PORT`), the `servo
+    /// link` flag.
+    pub fn protocol(self) -> &'static str {
+        match self {
+            Robot::Valii => "alter",
+            Robot::KukaRsi => "rsi",
+            Robot::AbbEgm => "egm",
+        }
+    }
+
+    /// In the operator's words: "the VAL II", "the KUKA controller (RSI)".
+    pub fn controller(self) -> &'static str {
+        match self {
+            Robot::Valii => "the VAL II",
+            Robot::KukaRsi => "the KUKA controller (RSI)",
+            Robot::AbbEgm => "the ABB controller (EGM)",
+        }
+    }
+
+    /// Its name in a log line: "VAL II", "KUKA RSI", "ABB EGM".
+    pub fn label(self) -> &'static str {
+        match self {
+            Robot::Valii => "VAL II",
+            Robot::KukaRsi => "KUKA RSI",
+            Robot::AbbEgm => "ABB EGM",
+        }
+    }
+
+    /// Its simulator's binary (also the simulator's process and log name).
+    pub fn simulator(self) -> &'static str {
+        match self {
+            Robot::Valii => "valii-sim",
+            Robot::KukaRsi => "rsi-sim",
+            Robot::AbbEgm => "egm-sim",
+        }
+    }
+
+    /// Corrections go over UDP (the host listens, the controller sends first), not a serial
+    /// port.
+    pub fn is_udp(self) -> bool {
+        self != Robot::Valii
     }
 }
 
@@ -563,6 +617,33 @@ impl LinkSection {
             Robot::KukaRsi => f64::from(self.rsi.cycle_ms),
             Robot::AbbEgm => f64::from(self.egm.cycle_ms),
         }
+    }
+
+    /// How long the line may stay silent once ALTER (or RSI, EGM) began before the link counts
+    /// as lost, nanoseconds. RSI and EGM have no protocol recovery of their own: twice their
+    /// timeout (RSI's `timeout` cycles, EGM's comm timeout) and a second; the VAL II's link
+    /// recovers by itself: twice its REP timeout and a second, at least ten ticks.
+    pub fn silence_limit_ns(&self) -> u64 {
+        let tick_ms = self.tick_ms();
+        match self.robot {
+            Robot::KukaRsi => {
+                ((2.0 * f64::from(self.rsi.timeout) * tick_ms * 1e-3 + 1.0) * 1e9) as u64
+            }
+            Robot::AbbEgm => ((2.0 * self.egm.comm_timeout_s + 1.0) * 1e9) as u64,
+            Robot::Valii => {
+                ((2.0 * self.profile.rep_timeout_s + 1.0) * 1e9).max(10.0 * tick_ms * 1e6) as u64
+            }
+        }
+    }
+
+    /// The controller keeps nothing of a reply it missed, so the host's model takes it back:
+    /// RSI (absolute corrections with HOLDON=1 keep the last one), and the VAL II when a missed
+    /// tick holds or corrections are cumulative. (EGM never reports a late target: it uses it a
+    /// cycle later, so this never comes into play there.)
+    pub fn missed_reply_is_dropped(&self) -> bool {
+        self.robot == Robot::KukaRsi
+            || self.profile.miss_policy == MissPolicy::Hold
+            || self.profile.cumulative
     }
 }
 

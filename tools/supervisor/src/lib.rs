@@ -20,6 +20,7 @@
 //! None of this is in the control process: the real-time thread never waits on the supervisor.
 
 pub mod arming;
+pub mod backend;
 pub mod commands;
 pub mod live;
 pub mod misses;

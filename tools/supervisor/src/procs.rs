@@ -40,11 +40,19 @@ pub enum Role {
 
 impl Role {
     /// Every process, in the order reports list them.
-    pub const ALL: [Role; 4] = [Role::Control, Role::Camera, Role::Vision, Role::Simulator];
+    pub const ALL: [Role; 5] = [
+        Role::Control,
+        Role::Camera,
+        Role::Vision,
+        Role::Simulator,
+        Role::Bridge,
+    ];
 
+    /// The role's name; the simulator's process is named after its robot
+    /// (`servo_config::link::Robot::simulator`: valii-sim, rsi-sim, egm-sim).
     pub fn name(self) -> &'static str {
         match self {
-            Role::Simulator => "valii-sim",
+            Role::Simulator => "simulator",
             Role::Control => "control",
             Role::Camera => "camera",
             Role::Vision => "vision",
@@ -75,6 +83,13 @@ pub struct Proc {
 }
 
 impl Proc {
+    /// The process's name: its program's (`servo-control`, `rsi-sim`).
+    pub fn name(&self) -> std::borrow::Cow<'_, str> {
+        self.program
+            .file_name()
+            .map_or_else(|| self.role.name().into(), |n| n.to_string_lossy())
+    }
+
     pub fn new(
         role: Role,
         program: PathBuf,
@@ -108,10 +123,11 @@ impl Proc {
     /// Writes one line to its stdin (when piped).
     pub fn write_line(&mut self, line: &str) -> anyhow::Result<()> {
         use std::io::Write;
+        let name = self.name().into_owned();
         let s = self
             .stdin
             .as_mut()
-            .with_context(|| format!("{}'s stdin is not a pipe", self.role.name()))?;
+            .with_context(|| format!("{name}'s stdin is not a pipe"))?;
         writeln!(s, "{line}")?;
         s.flush()?;
         Ok(())
@@ -194,7 +210,7 @@ impl Proc {
         self.child = Some(child);
         let line = rx
             .recv_timeout(timeout)
-            .with_context(|| format!("{} printed nothing within {timeout:?}", self.role.name()))?;
+            .with_context(|| format!("{} printed nothing within {timeout:?}", self.name()))?;
         Ok(line.trim().to_string())
     }
 

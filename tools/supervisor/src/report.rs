@@ -78,14 +78,7 @@ pub fn build(run: &Run) -> RunReport {
             .join(crate::supervisor::CAMERA_SUMMARY_FILE),
     )
     .ok();
-    if cfg.link.robot == servo_config::link::Robot::KukaRsi {
-        report.rsi_controller =
-            servo_report::read_json(&run.out.join(crate::supervisor::RSI_SIM_SUMMARY_FILE)).ok();
-    }
-    if cfg.link.robot == servo_config::link::Robot::AbbEgm {
-        report.egm_controller =
-            servo_report::read_json(&run.out.join(crate::supervisor::EGM_SIM_SUMMARY_FILE)).ok();
-    }
+    crate::backend::backend(cfg.link.robot).take_summary(&run.out, &mut report);
     report.latency_us.camera_readout = percentiles_us(&run.seen.camera_ns);
     report.latency_us.vision_processing = percentiles_us(&run.seen.vision_processing_ns);
     report.failure = crate::verdict::failure(run, &report);

@@ -69,7 +69,7 @@ impl From<&StatusV1> for SystemStatus {
             p("control", s.control),
             p("camera", s.camera),
             p("vision", s.vision),
-            p("valii-sim", s.simulator),
+            p("simulator", s.simulator),
             p(
                 "supervisor",
                 ProcessStatusV1 {

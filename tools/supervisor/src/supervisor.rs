@@ -21,14 +21,8 @@ use crate::{
     procs::{Proc, Role, binary},
 };
 
-/// The simulated VAL II's per-tick record, beside the run's other files.
-pub const SIM_TICKS_FILE: &str = "valii-sim-ticks.csv";
-/// The simulated VAL II's end-of-run counters, beside the run's other files.
-pub const SIM_SUMMARY_FILE: &str = "valii-sim-summary.json";
-/// The simulated RSI controller's end-of-run summary (`link.robot = "kuka-rsi"`).
-pub const RSI_SIM_SUMMARY_FILE: &str = "rsi-sim-summary.json";
-/// The simulated EGM controller's end-of-run summary (`link.robot = "abb-egm"`).
-pub const EGM_SIM_SUMMARY_FILE: &str = "egm-sim-summary.json";
+pub use crate::backend::{SIM_SUMMARY_FILE, SIM_TICKS_FILE};
+
 /// Control's end-of-run counters, beside the run's other files.
 pub const CONTROL_SUMMARY_FILE: &str = "control-summary.json";
 /// What the camera process writes into the run's own folder (`<out>/run`) when it exits.
@@ -40,12 +34,9 @@ pub const CAMERA_SUMMARY_FILE: &str = "camera-summary.json";
 pub enum Exit {
     /// Control exited: ALTER is over.
     Control(String),
-    /// The simulated VAL II exited.
-    Simulator(String),
-    /// The simulated RSI controller exited (after RSI stopped, with its reason).
-    RsiSimulator(String),
-    /// The simulated EGM controller exited (after EGM stopped, with its reason).
-    EgmSimulator(String),
+    /// The simulated controller exited (RSI's and EGM's after they stopped, with the reason
+    /// their summary gives). `what`: "VAL II", "RSI controller", "EGM controller".
+    Simulator { what: &'static str, how: String },
     /// Camera or vision could not start ([`servo_rt::exit::CANNOT_START`]: its configuration,
     /// a device or a file): starting it again would fail the same way, so it is not.
     CannotStart { role: Role, how: String },
@@ -62,9 +53,7 @@ impl Exit {
     pub fn how(&self) -> &str {
         match self {
             Exit::Control(h)
-            | Exit::Simulator(h)
-            | Exit::RsiSimulator(h)
-            | Exit::EgmSimulator(h)
+            | Exit::Simulator { how: h, .. }
             | Exit::CannotStart { how: h, .. }
             | Exit::NotKeptUp { how: h, .. } => h,
         }
@@ -74,7 +63,7 @@ impl Exit {
     pub fn role(&self) -> Role {
         match self {
             Exit::Control(_) => Role::Control,
-            Exit::Simulator(_) | Exit::RsiSimulator(_) | Exit::EgmSimulator(_) => Role::Simulator,
+            Exit::Simulator { .. } => Role::Simulator,
             Exit::CannotStart { role, .. } | Exit::NotKeptUp { role, .. } => *role,
         }
     }
@@ -84,9 +73,7 @@ impl std::fmt::Display for Exit {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Exit::Control(e) => write!(f, "control exited ({e})"),
-            Exit::Simulator(e) => write!(f, "the simulated VAL II exited ({e})"),
-            Exit::RsiSimulator(e) => write!(f, "the simulated RSI controller exited ({e})"),
-            Exit::EgmSimulator(e) => write!(f, "the simulated EGM controller exited ({e})"),
+            Exit::Simulator { what, how } => write!(f, "the simulated {what} exited ({how})"),
             Exit::CannotStart { role, how } => {
                 write!(f, "{} could not start ({how}); not restarted", role.name())
             }
@@ -147,146 +134,25 @@ impl Supervisor {
         std::fs::create_dir_all(&world).with_context(|| format!("creating {}", world.display()))?;
         let base_env = vec![("SERVO_RUN_DIR".to_string(), world.display().to_string())];
 
-        let mut simulator = None;
-        use servo_config::link::Robot;
         let robot = cfg.link.robot;
-        let udp = robot != Robot::Valii;
-        let port = if robot == Robot::AbbEgm {
-            // The host's address comes from control once it listens (below).
-            if cfg.link.port == "sim" {
-                let e = &cfg.link.egm;
-                let mut args = vec![
-                    "--to-stdin".into(),
-                    "--system-config".into(),
-                    cfg_arg.clone(),
-                    "--bind".into(),
-                    "127.0.0.1:0".into(),
-                    "--mode".into(),
-                    e.mode.name().into(),
-                    "--cycle-ms".into(),
-                    e.cycle_ms.to_string(),
-                    "--frame".into(),
-                    match e.frame {
-                        servo_config::link::EgmFrame::Base => "base".into(),
-                        servo_config::link::EgmFrame::Tool => "tool".into(),
-                    },
-                    "--comm-timeout-s".into(),
-                    e.comm_timeout_s.to_string(),
-                    "--lp-filter-hz".into(),
-                    e.lp_filter_hz.to_string(),
-                    "--convergence-mm".into(),
-                    e.convergence_mm.to_string(),
-                    "--convergence-deg".into(),
-                    e.convergence_deg.to_string(),
-                    "--max-mm-per-s".into(),
-                    e.max_mm_per_s.to_string(),
-                    "--max-deg-per-s".into(),
-                    e.max_deg_per_s.to_string(),
-                    "--summary".into(),
-                    out.join(EGM_SIM_SUMMARY_FILE).display().to_string(),
-                ];
-                if e.mode == servo_config::link::EgmMode::PathCorrection {
-                    let [x, y, z] = e.path_move_mm;
-                    args.extend([
-                        "--path-move".into(),
-                        format!("{x},{y},{z}"),
-                        "--path-duration-s".into(),
-                        e.path_duration_s.to_string(),
-                    ]);
-                }
-                if let Some(p) = cfg.processes.simulator.priority {
-                    args.extend(["--fifo".into(), p.to_string()]);
-                }
-                let mut p = Proc::new(
-                    Role::Simulator,
-                    binary("egm-sim")?,
-                    args,
-                    base_env.clone(),
-                    log("egm-sim"),
-                )
-                .pipe_stdin();
-                p.start()?;
-                simulator = Some(p);
-            }
-            String::new()
-        } else if udp {
-            // The host's address comes from control once it listens (below).
-            if cfg.link.port == "sim" {
-                let r = &cfg.link.rsi;
-                let mut args = vec![
-                    "--to-stdin".into(),
-                    "--system-config".into(),
-                    cfg_arg.clone(),
-                    "--bind".into(),
-                    "127.0.0.1:0".into(),
-                    "--cycle-ms".into(),
-                    r.cycle_ms.to_string(),
-                    "--timeout".into(),
-                    r.timeout.to_string(),
-                    "--holdon".into(),
-                    "1".into(),
-                    "--mode".into(),
-                    "absolute".into(),
-                    "--frame".into(),
-                    match r.frame {
-                        servo_config::link::RsiFrame::Base => "base".into(),
-                        servo_config::link::RsiFrame::Tool => "tool".into(),
-                    },
-                    "--sen-type".into(),
-                    r.sen_type.clone(),
-                    "--ipoc-step".into(),
-                    r.ipoc_step().to_string(),
-                    "--max-mm-per-s".into(),
-                    r.max_mm_per_s.to_string(),
-                    "--max-deg-per-s".into(),
-                    r.max_deg_per_s.to_string(),
-                    "--summary".into(),
-                    out.join(RSI_SIM_SUMMARY_FILE).display().to_string(),
-                ];
-                if let Some(p) = cfg.processes.simulator.priority {
-                    args.extend(["--fifo".into(), p.to_string()]);
-                }
-                let mut p = Proc::new(
-                    Role::Simulator,
-                    binary("rsi-sim")?,
-                    args,
-                    base_env.clone(),
-                    log("rsi-sim"),
-                )
-                .pipe_stdin();
-                p.start()?;
-                simulator = Some(p);
-            }
-            String::new()
-        } else if cfg.link.port == "sim" {
-            let mut args = vec![
-                "--pty".into(),
-                "--config".into(),
-                cfg_arg.clone(),
-                "--ticks-csv".into(),
-                out.join(SIM_TICKS_FILE).display().to_string(),
-                "--summary".into(),
-                out.join(SIM_SUMMARY_FILE).display().to_string(),
-            ];
-            args.extend(sim_faults.args());
-            let mut p = Proc::new(
+        let backend = crate::backend::backend(robot);
+        let udp = robot.is_udp();
+        let (mut simulator, port) = if cfg.link.port == "sim" {
+            let name = robot.simulator();
+            let p = Proc::new(
                 Role::Simulator,
-                binary("valii-sim")?,
-                args,
+                binary(name)?,
+                backend.simulator_args(cfg, &cfg_arg, out, sim_faults),
                 base_env.clone(),
-                log("valii-sim"),
+                log(name),
             );
-            let line = p.start_reading_first_line(Duration::from_secs(20))?;
-            let path = line
-                .strip_prefix("pty ")
-                .with_context(|| {
-                    format!("valii-sim's first line was {line:?}, expected `pty <path>`")
-                })?
-                .to_string();
-            simulator = Some(p);
-            path
+            let (p, port) = backend.start_simulator(p)?;
+            (Some(p), port)
+        } else if udp {
+            // The controller sends to the address control announces (below).
+            (None, String::new())
         } else {
-            cfg.link.port.clone()
+            (None, cfg.link.port.clone())
         };
         let epoch_ns = servo_rt::monotonic_ns();
         let mut env = base_env;
@@ -308,7 +174,7 @@ impl Supervisor {
             // Control's first line says where it listens (`rsi udp ADDR:PORT`, `egm udp
             // ADDR:PORT`), once its real-time thread is ready; the simulated controller starts
             // sending there.
-            let what = if robot == Robot::AbbEgm { "egm" } else { "rsi" };
+            let what = robot.protocol();
             let line = control.start_reading_first_line(Duration::from_secs(60))?;
             let addr = line
                 .strip_prefix(&format!("{what} udp "))
@@ -369,8 +235,7 @@ impl Supervisor {
     /// The log file of a process.
     pub fn log_of(&self, role: Role) -> PathBuf {
         let name = match role {
-            Role::Simulator if self.robot == servo_config::link::Robot::KukaRsi => "rsi-sim",
-            Role::Simulator if self.robot == servo_config::link::Robot::AbbEgm => "egm-sim",
+            Role::Simulator => self.robot.simulator(),
             r => r.name(),
         };
         self.out.join(format!("{name}.log"))
@@ -404,29 +269,11 @@ impl Supervisor {
             return Ok(Some(Exit::Control(e)));
         }
         if let Some(e) = self.simulator.as_mut().and_then(Proc::poll_exit) {
-            match self.robot {
-                servo_config::link::Robot::KukaRsi => {
-                    // Its summary says why (RSI stopped: the late cycles in a row and the
-                    // Timeout).
-                    let why = servo_report::read_json::<servo_report::RsiControllerSummary>(
-                        &self.out.join(RSI_SIM_SUMMARY_FILE),
-                    )
-                    .map(|s| format!("{e}: {}", s.message))
-                    .unwrap_or(e);
-                    return Ok(Some(Exit::RsiSimulator(why)));
-                }
-                servo_config::link::Robot::AbbEgm => {
-                    // Its summary says why (EGM stopped: the comm timeout).
-                    let why = servo_report::read_json::<servo_report::EgmControllerSummary>(
-                        &self.out.join(EGM_SIM_SUMMARY_FILE),
-                    )
-                    .map(|s| format!("{e}: {}", s.message))
-                    .unwrap_or(e);
-                    return Ok(Some(Exit::EgmSimulator(why)));
-                }
-                servo_config::link::Robot::Valii => {}
-            }
-            return Ok(Some(Exit::Simulator(e)));
+            let backend = crate::backend::backend(self.robot);
+            return Ok(Some(Exit::Simulator {
+                what: backend.simulated(),
+                how: backend.simulator_exit(&self.out, e),
+            }));
         }
         let RestartPolicy {
             backoff_s,
@@ -520,7 +367,7 @@ impl Supervisor {
     /// the RAPID program's EGMStop would: its summary then counts only the cycles control was
     /// there to answer.
     pub fn stop(&mut self) {
-        if self.robot != servo_config::link::Robot::Valii
+        if crate::backend::backend(self.robot).simulator_stops_first()
             && let Some(s) = self.simulator.as_mut()
         {
             s.stop(Duration::from_secs(5));

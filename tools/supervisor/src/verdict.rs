@@ -24,20 +24,12 @@ pub fn alt_err_meaning(code: u16) -> &'static str {
     }
 }
 
-fn controller_name(robot: Robot) -> &'static str {
-    match robot {
-        Robot::Valii => "the VAL II",
-        Robot::KukaRsi => "the KUKA controller (RSI)",
-        Robot::AbbEgm => "the ABB controller (EGM)",
-    }
-}
-
 /// How ALTER ended, when not by the host: `None` when the host ended it (or nothing is known).
 fn alter_reason(report: &RunReport, robot: Robot) -> Option<String> {
     let at = report
         .alter_ticks
         .map_or(String::new(), |t| format!(" at tick {t}"));
-    let who = controller_name(robot);
+    let who = robot.controller();
     match (report.alter_ended_by?, report.alter_end_code.unwrap_or(0)) {
         (EndedBy::Host, _) => None,
         (EndedBy::Controller, _) => Some(format!("ALTER ended by {who} on its own{at}")),

@@ -298,10 +298,8 @@ impl<L: AlterLink> RtLoop<L> {
         let tick_ms = cfg.tick_ms();
         let tick_ns = (tick_ms * 1e6) as u64;
         let safety = cfg.tick_safety();
-        use servo_config::link::Robot;
-        let robot = cfg.link.robot;
         // RSI and EGM: UDP, absolute corrections or targets.
-        let udp = robot != Robot::Valii;
+        let udp = cfg.link.robot.is_udp();
         Self {
             link: parts.link,
             core: parts.core,
@@ -340,16 +338,7 @@ impl<L: AlterLink> RtLoop<L> {
             last_desired_step: f64::NEG_INFINITY,
             last_wire_tick: None,
             tick_count: 0,
-            // RSI and EGM have no protocol recovery of their own: silence past twice their
-            // timeout (RSI's Timeout cycles, EGM's comm timeout) and a second is a lost link.
-            silence_limit_ns: if robot == Robot::KukaRsi {
-                ((2.0 * f64::from(cfg.link.rsi.timeout) * tick_ms * 1e-3 + 1.0) * 1e9) as u64
-            } else if robot == Robot::AbbEgm {
-                ((2.0 * cfg.link.egm.comm_timeout_s + 1.0) * 1e9) as u64
-            } else {
-                ((2.0 * cfg.link.profile.rep_timeout_s + 1.0) * 1e9).max(10.0 * tick_ms * 1e6)
-                    as u64
-            },
+            silence_limit_ns: cfg.link.silence_limit_ns(),
             where_poll: if udp {
                 WherePoll::in_requests(cfg.link.where_period_s, tick_ms)
             } else {
@@ -369,11 +358,7 @@ impl<L: AlterLink> RtLoop<L> {
             link_counters: parts.link_counters,
             link_counters_every: (1e9 / tick_ns.max(1) as f64).ceil().max(1.0) as u64,
             last_step: None,
-            // RSI (absolute corrections, HOLDON=1) keeps the last correction in a late cycle;
-            // EGM never reports one (a late target is used a cycle later).
-            undo_missed: robot == Robot::KukaRsi
-                || cfg.link.profile.miss_policy == servo_config::link::MissPolicy::Hold
-                || cfg.link.profile.cumulative,
+            undo_missed: cfg.link.missed_reply_is_dropped(),
             wait: WaitEvidence::default(),
         }
     }

@@ -48,8 +48,8 @@ pub struct DemoArgs {
     /// The robot controller simulated (sets `link.robot`): `valii` (valii-sim, ALTER at 28 ms),
     /// `kuka-rsi` (rsi-sim, RSI over UDP loopback at `link.rsi.cycle_ms`) or `abb-egm`
     /// (egm-sim, EGM position guidance over UDP loopback at `link.egm.cycle_ms`).
-    #[arg(long, value_parser = ["valii", "kuka-rsi", "abb-egm"])]
-    pub robot: Option<String>,
+    #[arg(long, value_parser = robot_name)]
+    pub robot: Option<servo_config::link::Robot>,
     #[command(flatten)]
     pub live: super::live::LiveArgs,
 }
@@ -66,21 +66,28 @@ pub struct UpArgs {
     pub live: super::live::LiveArgs,
 }
 
+/// `--robot NAME`: one of the configuration's robot names.
+fn robot_name(s: &str) -> Result<servo_config::link::Robot, String> {
+    servo_config::link::Robot::from_name(s).ok_or_else(|| {
+        let names: Vec<&str> = servo_config::link::Robot::ALL
+            .iter()
+            .map(|r| r.name())
+            .collect();
+        format!("expected one of {}", names.join(", "))
+    })
+}
+
 pub fn demo(a: DemoArgs) -> anyhow::Result<ExitCode> {
     let mut cfg = SystemConfig::load(a.config.as_deref())?;
     if let Some(s) = a.scenario {
         s.apply(&mut cfg);
     }
-    if let Some(r) = a.robot.as_deref() {
-        cfg.link.robot = match r {
-            "kuka-rsi" => servo_config::link::Robot::KukaRsi,
-            "abb-egm" => servo_config::link::Robot::AbbEgm,
-            _ => servo_config::link::Robot::Valii,
-        };
+    if let Some(r) = a.robot {
+        cfg.link.robot = r;
         // The checks across sections apply to the robot chosen.
         cfg = SystemConfig::from_toml_str(
             &cfg.to_toml(),
-            &format!("the configuration with --robot {r}"),
+            &format!("the configuration with --robot {}", r.name()),
         )?;
     }
     if let Some(d) = a.duration {
