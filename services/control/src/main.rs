@@ -82,15 +82,18 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(&cfg.logging.out_dir));
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let port = args.port.clone().unwrap_or_else(|| cfg.link.port.clone());
     let robot = cfg.link.robot;
     // RSI and EGM listen on `link.rsi.listen` / `link.egm.listen`: no serial port.
     let udp = robot.is_udp();
-    if port == "sim" && !udp {
-        bail!(
-            "link.port is \"sim\": start the control process through `servo up` or `servo demo`, or pass --port PATH"
-        );
-    }
+    let port = match (&args.port, cfg.link.port.serial()) {
+        (Some(p), _) => p.clone(),
+        (None, Some(p)) => p.display().to_string(),
+        (None, None) if udp => String::new(),
+        (None, None) => bail!(
+            "link.port is \"{}\": start the control process through `servo up` or `servo demo`, or pass --port PATH",
+            cfg.link.port
+        ),
+    };
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(sig, Arc::clone(&stop))
@@ -282,9 +285,7 @@ fn run(args: Args) -> anyhow::Result<ExitCode> {
     } else {
         eprintln!(
             "servo-control: link on {} at {} baud, controller {:?}",
-            args.port.as_deref().unwrap_or(&cfg.link.port),
-            cfg.link.profile.baud,
-            cfg.control.controller
+            port, cfg.link.profile.baud, cfg.control.controller
         );
     }
 

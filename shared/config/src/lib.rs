@@ -224,7 +224,7 @@ impl Validate for SystemConfig {
 impl SystemConfig {
     /// A real serial port rather than the simulator.
     pub fn real_port(&self) -> bool {
-        self.link.port != "sim"
+        self.link.port.is_real()
     }
 
     /// The control loop's tick, milliseconds: the backend's (`link.profile.tick_ms` for the
@@ -323,7 +323,7 @@ impl SystemConfig {
             issues.push(Issue::new(
                 "scenario.desired_steps",
                 format!(
-                    "a scripted desired-pose program ({} steps) with a real port ({:?}) would move the arm on its own; remove the steps, or set control.allow_scripted_desired = true",
+                    "a scripted desired-pose program ({} steps) with a real port ({}) would move the arm on its own; remove the steps, or set control.allow_scripted_desired = true",
                     self.scenario.desired_steps.len(),
                     self.link.port
                 ),

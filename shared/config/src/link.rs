@@ -568,6 +568,65 @@ impl Validate for EgmSection {
     }
 }
 
+/// `link.port`: where the controller is.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum Port {
+    /// `"sim"`: the robot's simulator, started by the supervisor.
+    #[default]
+    Simulator,
+    /// A serial device, the VAL II's line (`/dev/ttyUSB0`, `/dev/serial/by-id/...`).
+    Serial(std::path::PathBuf),
+    /// `"udp"`: a real KUKA RSI or ABB EGM controller, sending to the host's `listen` address.
+    Udp,
+}
+
+impl Port {
+    /// A real controller (not the simulator).
+    pub fn is_real(&self) -> bool {
+        *self != Port::Simulator
+    }
+
+    /// The serial device, when the port is one.
+    pub fn serial(&self) -> Option<&std::path::Path> {
+        match self {
+            Port::Serial(p) => Some(p),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Port {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Port::Simulator => f.write_str("sim"),
+            Port::Serial(p) => write!(f, "{}", p.display()),
+            Port::Udp => f.write_str("udp"),
+        }
+    }
+}
+
+impl TryFrom<String> for Port {
+    type Error = String;
+
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        match s.as_str() {
+            "" => {
+                Err("expected \"sim\", a serial device path or \"udp\", got an empty string".into())
+            }
+            "sim" => Ok(Port::Simulator),
+            "udp" => Ok(Port::Udp),
+            _ => Ok(Port::Serial(s.into())),
+        }
+    }
+}
+
+impl From<Port> for String {
+    fn from(p: Port) -> String {
+        p.to_string()
+    }
+}
+
 /// The link section.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -576,10 +635,11 @@ pub struct LinkSection {
     /// tick: `link.profile.tick_ms` for the VAL II, `link.rsi.cycle_ms` for RSI,
     /// `link.egm.cycle_ms` for EGM.
     pub robot: Robot,
-    /// Serial port of the VAL II; "sim" means a `valii-sim` over a pseudo-terminal (with
-    /// `robot = "kuka-rsi"`: an `rsi-sim`, with `robot = "abb-egm"` an `egm-sim`, over UDP
-    /// loopback, started by the supervisor).
-    pub port: String,
+    /// Where the controller is: `"sim"`, its simulator (a `valii-sim` over a pseudo-terminal;
+    /// with `robot = "kuka-rsi"` an `rsi-sim`, with `robot = "abb-egm"` an `egm-sim`, over UDP
+    /// loopback, started by the supervisor); a serial device path, the VAL II's line; `"udp"`,
+    /// a real RSI or EGM controller sending to `link.rsi.listen` / `link.egm.listen`.
+    pub port: Port,
     pub profile: AlterProfile,
     /// Record every byte of the line, both ways, into this pcapng file (a relative path is in
     /// the run's folder), as `servo link --dump` does; none by default.
@@ -599,7 +659,7 @@ impl Default for LinkSection {
     fn default() -> Self {
         Self {
             robot: Robot::Valii,
-            port: "sim".into(),
+            port: Port::Simulator,
             profile: AlterProfile::default(),
             dump: None,
             where_period_s: 1.0,
@@ -649,11 +709,21 @@ impl LinkSection {
 
 impl Validate for LinkSection {
     fn validate(&self, key: &str, issues: &mut Vec<Issue>) {
-        if self.port.is_empty() {
-            issues.push(Issue::new(
+        match (&self.port, self.robot.is_udp()) {
+            (Port::Serial(p), true) => issues.push(Issue::new(
                 format!("{key}.port"),
-                "expected a serial port path or \"sim\"",
-            ));
+                format!(
+                    "{} is reached over UDP (link.{}.listen), not a serial device ({}): expected \"sim\" or \"udp\"",
+                    self.robot.label(),
+                    self.robot.protocol(),
+                    p.display()
+                ),
+            )),
+            (Port::Udp, false) => issues.push(Issue::new(
+                format!("{key}.port"),
+                "the VAL II is reached over a serial line: expected \"sim\" or a serial device path, got \"udp\"",
+            )),
+            _ => {}
         }
         self.profile.validate(&format!("{key}.profile"), issues);
         self.rsi.validate(&format!("{key}.rsi"), issues);

@@ -385,3 +385,42 @@ fn abb_egm_takes_its_cycle_as_the_tick_and_every_egm_key_is_validated() {
     // The per-tick limits follow the tick: the same speed, 48 ms of it.
     assert!((cfg.tick_safety().max_step_mm - 2.0 * 48.0 / 28.0).abs() < 1e-12);
 }
+
+#[test]
+fn the_port_is_the_simulator_a_serial_device_or_udp_and_must_fit_the_robot() {
+    use link::{LinkSection, Port};
+    // The link section alone, read and checked.
+    let port = |text: &str| -> Result<Port, String> {
+        let l: LinkSection = toml::from_str(text).map_err(|e| e.to_string())?;
+        let mut issues = Vec::new();
+        l.validate("link", &mut issues);
+        match issues.first() {
+            Some(i) => Err(format!("{}: {}", i.key, i.message)),
+            None => Ok(l.port),
+        }
+    };
+    assert_eq!(port("port = \"sim\""), Ok(Port::Simulator));
+    assert_eq!(
+        port("port = \"/dev/ttyUSB0\""),
+        Ok(Port::Serial("/dev/ttyUSB0".into()))
+    );
+    assert_eq!(port("port = \"udp\"\nrobot = \"kuka-rsi\""), Ok(Port::Udp));
+    // It writes back as it was read.
+    let l: LinkSection = toml::from_str("port = \"/dev/ttyS1\"").expect("valid");
+    let text = toml::to_string(&l).expect("serialises");
+    assert!(text.contains("port = \"/dev/ttyS1\""), "{text}");
+    for (text, expected) in [
+        ("port = \"\"", "got an empty string"),
+        (
+            "port = \"/dev/ttyS0\"\nrobot = \"abb-egm\"",
+            "link.port: ABB EGM is reached over UDP (link.egm.listen)",
+        ),
+        (
+            "port = \"udp\"",
+            "link.port: the VAL II is reached over a serial line",
+        ),
+    ] {
+        let e = port(text).expect_err(text);
+        assert!(e.contains(expected), "{text}: {e}");
+    }
+}

@@ -137,7 +137,7 @@ impl Supervisor {
         let robot = cfg.link.robot;
         let backend = crate::backend::backend(robot);
         let udp = robot.is_udp();
-        let (mut simulator, port) = if cfg.link.port == "sim" {
+        let (mut simulator, port) = if cfg.link.port == servo_config::link::Port::Simulator {
             let name = robot.simulator();
             let p = Proc::new(
                 Role::Simulator,
@@ -152,7 +152,7 @@ impl Supervisor {
             // The controller sends to the address control announces (below).
             (None, String::new())
         } else {
-            (None, cfg.link.port.clone())
+            (None, cfg.link.port.to_string())
         };
         let epoch_ns = servo_rt::monotonic_ns();
         let mut env = base_env;

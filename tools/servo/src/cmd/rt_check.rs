@@ -37,7 +37,7 @@ pub struct RtCheckArgs {
 
 /// What the configuration asks of the machine.
 pub fn target(cfg: &SystemConfig, serial: Option<PathBuf>) -> Target {
-    let port = serial.or_else(|| (cfg.link.port != "sim").then(|| PathBuf::from(&cfg.link.port)));
+    let port = serial.or_else(|| cfg.link.port.serial().map(PathBuf::from));
     let i = &cfg.camera.intrinsics;
     // Frames of up to 4 bytes a pixel, a ring of 16 of them, plus room for iceoryx2's own.
     let shm_bytes = i.width as u64 * i.height as u64 * 4 * 16 + (16 << 20);
