@@ -6,8 +6,14 @@
 //! (`src/main.rs`) is a thin shell that adds the pseudo-terminal or serial port, the
 //! absolute-deadline 28 ms loop and the iceoryx2 robot-state publisher.
 
+mod alter_state;
 pub mod controller;
+mod counters;
+mod delay_line;
+mod fault_schedule;
 pub mod pty;
+mod records;
+mod terminal;
 pub mod wire;
 
 pub use controller::{AlterPhase, FaultCounters, SimCounters, SimSettings, Valii};

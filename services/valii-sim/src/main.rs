@@ -521,10 +521,10 @@ fn run() -> Result<()> {
             w.write(&r).context("--ticks-csv: write")?;
         }
         w.flush().context("--ticks-csv: flush")?;
-        if sim.records_dropped > 0 {
+        if sim.records_dropped() > 0 {
             eprintln!(
                 "valii-sim: warning: {} tick records dropped (the loop fell behind)",
-                sim.records_dropped
+                sim.records_dropped()
             );
         }
     }
@@ -637,7 +637,7 @@ fn run() -> Result<()> {
                 stalls: f.stalls,
                 restarts: f.restarts,
             },
-            tick_records_dropped: sim.records_dropped,
+            tick_records_dropped: sim.records_dropped(),
             arm: servo_report::summary::SimArmCounters {
                 joint_limit_violations: c.joint_limit_violations,
                 min_abs_theta5_deg: c.min_abs_theta5_mdeg.map(|m| m as f64 * 1e-3),
