@@ -30,7 +30,7 @@ use servo_control::{
 use servo_geometry::{Transform, transform};
 use servo_latency::{LatencyLogBuilder, MetricSpec};
 use servo_messages::{
-    ArmReadingV1, ControlTelemetryV1, LinkCountersV1, PoseSampleV1, PoseV1, pose_status,
+    ArmReadingV1, ControlTelemetryV1, LinkCountersV1, PoseSampleV1, PoseStatus, PoseV1,
     telemetry_flags,
 };
 use servo_report::AlterEnd;
@@ -103,7 +103,7 @@ impl Camera {
             frame_receive_ns: capture + MS,
             publish_ns: capture + 2 * MS,
             c_h_o: PoseV1::from(&c_h_o),
-            status: pose_status::OK,
+            status: PoseStatus::Ok.wire(),
             source_id: 1,
             ..PoseSampleV1::default()
         });

@@ -20,7 +20,7 @@ use std::{
 use anyhow::Context;
 use clap::Parser;
 use servo_config::{SystemConfig, vision::EstimatorKind};
-use servo_messages::{DotsV1, PoseSampleV1, PoseV1, estimator_id, ipc, pixel_format, pose_status};
+use servo_messages::{DotsV1, PoseSampleV1, PoseStatus, PoseV1, estimator_id, ipc, pixel_format};
 use servo_models::CameraModel;
 use servo_rt::monotonic_ns;
 use servo_vision::{GrayImage, Rejection, Tracker};
@@ -50,19 +50,19 @@ fn main() -> ExitCode {
     }
 }
 
-fn status_of(r: &Rejection) -> u32 {
+fn status_of(r: &Rejection) -> PoseStatus {
     match r {
         Rejection::TooFewDots { .. } | Rejection::TooManyCandidates { .. } => {
-            pose_status::TOO_FEW_DOTS
+            PoseStatus::TooFewDots
         }
         Rejection::AmbiguousGrid { .. }
         | Rejection::GridSize { .. }
-        | Rejection::AmbiguousOrientation { .. } => pose_status::AMBIGUOUS_GRID,
-        Rejection::CutByBorder { .. } => pose_status::CUT_BY_BORDER,
+        | Rejection::AmbiguousOrientation { .. } => PoseStatus::AmbiguousGrid,
+        Rejection::CutByBorder { .. } => PoseStatus::CutByBorder,
         Rejection::PoseFailed { .. } | Rejection::Reprojection { .. } => {
-            pose_status::ESTIMATION_FAILED
+            PoseStatus::EstimationFailed
         }
-        Rejection::ImageSize { .. } => pose_status::BAD_FRAME,
+        Rejection::ImageSize { .. } => PoseStatus::BadFrame,
     }
 }
 
@@ -180,20 +180,20 @@ fn run(args: Args) -> anyhow::Result<()> {
         dots.count = 0;
         dots.ordered = 0;
         match image {
-            None => sample.status = pose_status::BAD_FRAME,
+            None => sample.set_status(PoseStatus::BadFrame),
             Some(img) => match tracker.process(img) {
                 Ok(est) => {
                     sample.c_h_o = PoseV1::from(&est.c_h_o);
                     sample.dots_used = est.dots_used;
                     sample.reprojection_rms_px = est.rms_px;
                     sample.estimator = estimator_code(est.estimator);
-                    sample.status = pose_status::OK;
+                    sample.set_status(PoseStatus::Ok);
                     dots.set_points(tracker.dots().iter().copied());
                     dots.ordered = 1;
                 }
                 Err(r) => {
                     rejected += 1;
-                    sample.status = status_of(&r);
+                    sample.set_status(status_of(&r));
                     dots.set_points(tracker.blobs().iter().map(|b| [b.x, b.y]));
                     if rejected.is_power_of_two() {
                         eprintln!(

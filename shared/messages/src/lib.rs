@@ -86,26 +86,52 @@ pub struct FrameHeaderV2 {
     pub dropped: u32,
 }
 
-/// Why a frame gave no pose. Numbered for the wire; 0 is a good pose.
-pub mod pose_status {
-    pub const OK: u32 = 0;
-    pub const TOO_FEW_DOTS: u32 = 1;
-    pub const AMBIGUOUS_GRID: u32 = 2;
-    pub const CUT_BY_BORDER: u32 = 3;
-    pub const ESTIMATION_FAILED: u32 = 4;
-    pub const BAD_FRAME: u32 = 5;
-    pub const OTHER: u32 = 255;
+/// Why a frame gave no pose, or that it gave one. On the wire as its number
+/// ([`PoseSampleV1::status`]); 0 is a good pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+#[repr(u32)]
+pub enum PoseStatus {
+    Ok = 0,
+    TooFewDots = 1,
+    AmbiguousGrid = 2,
+    CutByBorder = 3,
+    EstimationFailed = 4,
+    BadFrame = 5,
+    /// A number this build does not know (a newer vision process).
+    Other = 255,
+}
 
-    /// A short name of a status code.
-    pub fn name(status: u32) -> &'static str {
-        match status {
-            OK => "ok",
-            TOO_FEW_DOTS => "too few dots",
-            AMBIGUOUS_GRID => "ambiguous grid",
-            CUT_BY_BORDER => "target cut by the image border",
-            ESTIMATION_FAILED => "pose estimation failed",
-            BAD_FRAME => "bad frame",
-            _ => "other",
+impl PoseStatus {
+    /// The status of a wire number; unknown numbers are [`PoseStatus::Other`].
+    pub fn from_wire(n: u32) -> Self {
+        match n {
+            0 => Self::Ok,
+            1 => Self::TooFewDots,
+            2 => Self::AmbiguousGrid,
+            3 => Self::CutByBorder,
+            4 => Self::EstimationFailed,
+            5 => Self::BadFrame,
+            _ => Self::Other,
+        }
+    }
+
+    /// Its number on the wire.
+    pub fn wire(self) -> u32 {
+        self as u32
+    }
+
+    /// In the operator's words.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ok => "ok",
+            Self::TooFewDots => "too few dots",
+            Self::AmbiguousGrid => "ambiguous grid",
+            Self::CutByBorder => "target cut by the image border",
+            Self::EstimationFailed => "pose estimation failed",
+            Self::BadFrame => "bad frame",
+            Self::Other => "other",
         }
     }
 }
@@ -138,7 +164,7 @@ pub struct PoseSampleV1 {
     /// When this sample was published.
     pub publish_ns: u64,
     /// The object in the camera frame, `C_H_O` (X_cam = R X_obj + t). Meaningless unless
-    /// `status` is [`pose_status::OK`].
+    /// `status` is [`PoseStatus::Ok`].
     pub c_h_o: PoseV1,
     /// One of [`estimator_id`].
     pub estimator: u32,
@@ -146,7 +172,7 @@ pub struct PoseSampleV1 {
     pub dots_used: u32,
     /// Reprojection RMS, pixels.
     pub reprojection_rms_px: f64,
-    /// One of [`pose_status`].
+    /// A [`PoseStatus`]'s number ([`PoseSampleV1::status`], [`PoseSampleV1::set_status`]).
     pub status: u32,
     /// The vision process's pid.
     pub source_id: u32,
@@ -154,7 +180,16 @@ pub struct PoseSampleV1 {
 
 impl PoseSampleV1 {
     pub fn is_ok(&self) -> bool {
-        self.status == pose_status::OK
+        self.status() == PoseStatus::Ok
+    }
+
+    /// Its status.
+    pub fn status(&self) -> PoseStatus {
+        PoseStatus::from_wire(self.status)
+    }
+
+    pub fn set_status(&mut self, status: PoseStatus) {
+        self.status = status.wire();
     }
 }
 

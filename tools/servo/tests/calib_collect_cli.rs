@@ -8,7 +8,7 @@
 use std::{process::Command, time::Duration};
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use servo_messages::{ArmReadingV1, PoseSampleV1, PoseV1, RobotStateV1, ipc, pose_status};
+use servo_messages::{ArmReadingV1, PoseSampleV1, PoseV1, RobotStateV1, ipc, PoseStatus};
 use servo_rt::{PeriodicTimer, monotonic_ns};
 
 fn iso(t: [f64; 3], r: [f64; 3]) -> Isometry3<f64> {
@@ -167,7 +167,7 @@ fn collects_and_calibrates(source: ArmSource) {
                     capture_ns: now - 1_000_000,
                     publish_ns: now,
                     c_h_o: wire(&c_h_o),
-                    status: pose_status::OK,
+                    status: PoseStatus::Ok.wire(),
                     ..Default::default()
                 })
                 .expect("send pose");

@@ -76,7 +76,7 @@ function onState(s) {
   limits = s.limits;
   $("system").textContent = s.system;
   $("t").textContent = f(s.t_s, 1);
-  badge("alter", "ALTER " + s.alter, s.alter_running ? "ok" : (s.alter.startsWith("ended") ? "bad" : "warn"));
+  badge("alter", "ALTER " + s.alter, {running: "ok", ended: "bad"}[s.alter_state] || "warn");
   badge("armed", s.armed ? "ARMED" : "DISARMED", s.armed ? "warn" : "off");
   badge("hold", "HOLD", s.hold ? "warn" : "off");
   badge("clip", "CLIP", s.clip ? "warn" : "off");

@@ -7,7 +7,7 @@ use std::{collections::VecDeque, sync::Arc};
 use axum::body::Bytes;
 
 use servo_messages::{
-    ControlTelemetryV1, DotsV1, FrameHeaderV2, PoseSampleV1, RobotStateV1, TruthV1, pose_status,
+    ControlTelemetryV1, DotsV1, FrameHeaderV2, PoseSampleV1, PoseStatus, RobotStateV1, TruthV1,
     telemetry_flags as tf,
 };
 use servo_models::CameraModel;
@@ -17,7 +17,7 @@ use servo_supervisor::{LiveStatus, SystemStatus};
 use crate::{
     frame::{Gray, Overlay, project_axes},
     hub::{FrameOut, Hub, Outgoing},
-    state::{Counters, Limits, Link, Newest, Point, State, Window},
+    state::{AlterState, Counters, Limits, Link, Newest, Point, State, Window},
     tap::Sink,
 };
 
@@ -140,9 +140,7 @@ impl PageSink {
             ordered: dots.is_some_and(|d| d.ordered == 1),
             axes,
             rms_px: pose.filter(|s| s.is_ok()).map(|s| s.reprojection_rms_px),
-            status: pose
-                .map_or("no pose yet", |s| pose_status::name(s.status))
-                .into(),
+            status: pose.map_or("no pose yet", |s| s.status().name()).into(),
         };
         let jpeg = match p.gray.jpeg(self.setup.jpeg_quality) {
             Ok(j) => j,
@@ -172,17 +170,26 @@ impl PageSink {
         let control_up = st.pid_of("control").is_some();
         let fresh_telemetry = self.last_telemetry_ns > 0
             && now_ns.saturating_sub(self.last_telemetry_ns) < 500_000_000;
-        let alter = match (&snap.ended, fresh_telemetry, self.counters.ticks) {
-            (Some(why), _, _) => format!("ended: {why}"),
-            (None, true, _) => "running".into(),
-            (None, false, 0) if snap.epoch_ns == 0 || control_up => "not started".into(),
-            (None, false, 0) => "not started: control is not running".into(),
-            (None, false, _) if self.link.sim_alter_on == Some(false) => {
-                "ended: the simulated VAL II ended ALTER".into()
+        let (alter_state, alter) = match (&snap.ended, fresh_telemetry, self.counters.ticks) {
+            (Some(why), _, _) => (AlterState::Ended, format!("ended: {why}")),
+            (None, true, _) => (AlterState::Running, "running".into()),
+            (None, false, 0) if snap.epoch_ns == 0 || control_up => {
+                (AlterState::NotStarted, "not started".into())
             }
-            (None, false, _) => format!(
-                "no request for {:.1} s",
-                now_ns.saturating_sub(self.last_telemetry_ns) as f64 * 1e-9
+            (None, false, 0) => (
+                AlterState::NotStarted,
+                "not started: control is not running".into(),
+            ),
+            (None, false, _) if self.link.sim_alter_on == Some(false) => (
+                AlterState::Ended,
+                "ended: the simulated VAL II ended ALTER".into(),
+            ),
+            (None, false, _) => (
+                AlterState::Silent,
+                format!(
+                    "no request for {:.1} s",
+                    now_ns.saturating_sub(self.last_telemetry_ns) as f64 * 1e-9
+                ),
             ),
         };
         let f = self.last_flags;
@@ -192,8 +199,8 @@ impl PageSink {
             String::new()
         } else if !vision_up {
             "vision is restarting: no poses".into()
-        } else if !self.newest.pose_status.is_empty() && self.newest.pose_status != "ok" {
-            format!("frames rejected: {}", self.newest.pose_status)
+        } else if let Some(why) = self.newest.pose_status.filter(|s| *s != PoseStatus::Ok) {
+            format!("frames rejected: {}", why.name())
         } else {
             "no fresh pose within safety.pose_timeout_s".into()
         };
@@ -205,7 +212,7 @@ impl PageSink {
             t_s: st.t_s,
             pages: self.hub.pages.load(std::sync::atomic::Ordering::Relaxed),
             system: self.setup.system.clone(),
-            alter_running: alter == "running",
+            alter_state,
             alter,
             armed: f & tf::ARMED != 0,
             hold,
@@ -315,7 +322,7 @@ impl Sink for PageSink {
         self.poses.push_back(*s);
         self.vision
             .add(s.publish_ns, s.publish_ns.saturating_sub(s.capture_ns));
-        self.newest.pose_status = pose_status::name(s.status).into();
+        self.newest.pose_status = Some(s.status());
         self.newest.dots_used = s.dots_used;
         self.newest.rms_px = s.is_ok().then_some(s.reprojection_rms_px);
     }

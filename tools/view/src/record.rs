@@ -26,7 +26,7 @@ use serde::Serialize;
 use serde_json::json;
 use servo_messages::{
     ControlTelemetryV1, DotsV1, FrameHeaderV2, LinkCountersV1, PoseSampleV1, RobotStateV1, TruthV1,
-    pose_status, telemetry_flags as tf,
+    telemetry_flags as tf,
 };
 
 use crate::{
@@ -301,7 +301,7 @@ impl Sink for Recorder {
         let rec = PoseRecord {
             frame_sequence: s.frame_sequence,
             capture_ns: s.capture_ns,
-            status: pose_status::name(s.status),
+            status: s.status().name(),
             dots_used: s.dots_used,
             reprojection_rms_px: s.reprojection_rms_px,
             capture_to_publish_ms: s.publish_ns.saturating_sub(s.capture_ns) as f64 * 1e-6,

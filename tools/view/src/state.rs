@@ -159,8 +159,23 @@ pub struct Newest {
     pub total_mm: Option<f64>,
     pub total_deg: Option<f64>,
     pub rms_px: Option<f64>,
-    pub pose_status: String,
+    /// The newest sample's status (`None`: no sample yet).
+    pub pose_status: Option<servo_messages::PoseStatus>,
     pub dots_used: u32,
+}
+
+/// ALTER as the page shows it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AlterState {
+    /// No request yet.
+    NotStarted,
+    /// Requests are coming.
+    Running,
+    /// Requests stopped coming, ALTER not known to be over.
+    Silent,
+    /// ALTER is over.
+    Ended,
 }
 
 /// The state message, ten times a second.
@@ -171,9 +186,10 @@ pub struct State {
     /// Pages connected to the server now.
     pub pages: u32,
     pub system: String,
-    /// `running`, `not started`, or `ended: why`.
+    /// In the operator's words: `running`, `not started`, `ended: why`, `no request for 1.2 s`.
     pub alter: String,
-    pub alter_running: bool,
+    /// What [`State::alter`] says, for the page to colour it.
+    pub alter_state: AlterState,
     pub armed: bool,
     pub hold: bool,
     pub hold_reason: String,

@@ -31,7 +31,7 @@ use servo_control::{
 use servo_geometry::{Transform, transform};
 use servo_latency::{LatencyLogBuilder, MetricSpec};
 use servo_messages::{
-    ArmReadingV1, ControlTelemetryV1, LinkCountersV1, PoseSampleV1, PoseV1, pose_status,
+    ArmReadingV1, ControlTelemetryV1, LinkCountersV1, PoseSampleV1, PoseStatus, PoseV1,
 };
 use servo_report::AlterEnd;
 
@@ -232,9 +232,9 @@ impl Fake {
             c_h_o *= *d;
         }
         let status = if self.setup.bad_frames.contains(&k) {
-            pose_status::BAD_FRAME
+            PoseStatus::BadFrame.wire()
         } else {
-            pose_status::OK
+            PoseStatus::Ok.wire()
         };
         self.sequence += 1;
         self.input.write(PoseSampleV1 {
