@@ -35,6 +35,9 @@
 use nalgebra::Vector3;
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use servo_config::link::{EgmFrame, EgmMode};
+use servo_egm::udp_host::link::{
+    LinkState, Polled, first_request, host_link_counters, listen_addr,
+};
 use servo_egm::{DriverError, MciState, PathCorr, PoseTarget, RapidExecState, Request, UdpHost};
 use servo_geometry::Transform;
 use servo_messages::LinkCountersV1;
@@ -91,25 +94,17 @@ pub struct EgmLink {
     /// Where the targets sent so far put the arm.
     target: Transform,
     first_seqno: Option<u32>,
-    /// The newest request's pose and joints, and how many requests have come.
-    pose: Transform,
-    joints_deg: [f64; 6],
-    requests: u64,
-    /// The request count when the arm's pose was asked for.
-    asked_at: Option<u64>,
+    /// The newest request's feedBack pose and joints, the requests and the asks for the pose.
+    arm: LinkState<Transform>,
     running_seen: bool,
     ended: bool,
     stops: u64,
-    io_errors: u64,
 }
 
 impl EgmLink {
     /// Binds `link.egm.listen`. Not real-time: before the loop.
     pub fn bind(cfg: &servo_config::link::EgmSection) -> anyhow::Result<Self> {
-        let listen: std::net::SocketAddr = cfg
-            .listen
-            .parse()
-            .map_err(|e| anyhow::anyhow!("link.egm.listen {:?}: {e}", cfg.listen))?;
+        let listen = listen_addr("link.egm.listen", &cfg.listen).map_err(anyhow::Error::msg)?;
         Ok(Self {
             host: UdpHost::bind(listen)?,
             mode: cfg.mode,
@@ -117,14 +112,10 @@ impl EgmLink {
             start: Transform::identity(),
             target: Transform::identity(),
             first_seqno: None,
-            pose: Transform::identity(),
-            joints_deg: [0.0; 6],
-            requests: 0,
-            asked_at: None,
+            arm: LinkState::new(Transform::identity()),
             running_seen: false,
             ended: false,
             stops: 0,
-            io_errors: 0,
         })
     }
 
@@ -149,67 +140,48 @@ impl EgmLink {
     /// Waits for the controller's first request until `deadline_ns`, takes its feedBack pose as
     /// the start pose and answers it with that pose: returns it and when it came.
     pub fn start(&mut self, deadline_ns: u64) -> anyhow::Result<(Transform, u64)> {
-        loop {
-            match self.host.recv(deadline_ns) {
-                Ok(Some(r)) => {
-                    let Some((p, q)) = r.robot.feedback_pose() else {
-                        anyhow::bail!(
-                            "the first EgmRobot (seqno {}) has no feedBack cartesian pos and orient: is EGM set up with \\Pose (EGMSetupUC) and EGMActPose?",
-                            r.seqno
-                        );
-                    };
-                    let h = egm_to_transform(p, q).ok_or_else(|| {
-                        anyhow::anyhow!(
-                            "the first EgmRobot's feedBack orientation is a zero quaternion"
-                        )
-                    })?;
-                    let start = h;
-                    self.start = start;
-                    self.take(&r);
-                    self.first_seqno = Some(r.seqno);
-                    self.target = start;
-                    self.send(&start)?;
-                    return Ok((start, r.received_ns));
-                }
-                Ok(None) => anyhow::bail!(
-                    "no EgmRobot from the EGM controller on {} before the deadline: is EGMRunPose running, and the UCdevice's remote address and port this address?",
-                    self.local_addr().map(|a| a.to_string()).unwrap_or_default()
-                ),
-                Err(DriverError::Parse(_)) => continue,
-                Err(e) => return Err(e.into()),
-            }
-        }
+        let Some(r) = first_request(&mut self.host, deadline_ns)? else {
+            anyhow::bail!(
+                "no EgmRobot from the EGM controller on {} before the deadline: is EGMRunPose running, and the UCdevice's remote address and port this address?",
+                self.local_addr().map(|a| a.to_string()).unwrap_or_default()
+            )
+        };
+        let Some((p, q)) = r.robot.feedback_pose() else {
+            anyhow::bail!(
+                "the first EgmRobot (seqno {}) has no feedBack cartesian pos and orient: is EGM set up with \\Pose (EGMSetupUC) and EGMActPose?",
+                r.seqno
+            );
+        };
+        let start = egm_to_transform(p, q).ok_or_else(|| {
+            anyhow::anyhow!("the first EgmRobot's feedBack orientation is a zero quaternion")
+        })?;
+        self.start = start;
+        self.take(&r);
+        self.first_seqno = Some(r.seqno);
+        self.target = start;
+        self.send(&start)?;
+        Ok((start, r.received_ns))
     }
 
     /// Takes a fresh request in: the newest pose and joints.
     fn take(&mut self, r: &Request) {
-        self.requests += 1;
-        if let Some(h) = r
-            .robot
-            .feedback_pose()
-            .and_then(|(p, q)| egm_to_transform(p, q))
-        {
-            self.pose = h;
-        }
-        if let Some(j) = r.robot.feedback_joints() {
-            self.joints_deg = j.six();
-        }
+        self.arm.take(
+            r.robot
+                .feedback_pose()
+                .and_then(|(p, q)| egm_to_transform(p, q)),
+            r.robot.feedback_joints().map(|j| j.six()),
+        );
     }
 
     /// The host's counters, for `control-summary.json`.
     pub fn summary_counters(&self) -> servo_report::HostLinkCounters {
-        let h = self.host.host_counters();
-        let d = self.host.counters();
         servo_report::HostLinkCounters {
-            requests: h.requests,
-            replies: h.replies,
-            duplicates: h.repeated,
-            out_of_sequence: h.old + h.seq_gaps,
-            protocol_errors: h.parse_errors + self.io_errors + d.send_errors,
             alter_ends: self.stops,
-            data_sent: d.sent,
-            data_received: d.datagrams,
-            ..Default::default()
+            ..host_link_counters(
+                self.host.counters(),
+                self.host.host_counters().exchange,
+                self.arm.io_errors,
+            )
         }
     }
 }
@@ -219,35 +191,31 @@ impl AlterLink for EgmLink {
         if self.ended {
             return LinkInput::Idle;
         }
-        match self.host.recv(deadline_ns) {
-            Ok(Some(r)) => {
-                self.take(&r);
-                match r.robot.mci_state {
-                    Some(MciState::Running) => self.running_seen = true,
-                    Some(MciState::Stopped | MciState::Error) if self.running_seen => {
-                        self.ended = true;
-                        self.stops += 1;
-                        let clean = r.robot.mci_state == Some(MciState::Stopped)
-                            && r.robot.rapid_exec_state != Some(RapidExecState::Stopped);
-                        return LinkInput::AlterEnded {
-                            code: u16::from(!clean),
-                        };
-                    }
-                    _ => {}
-                }
-                let first = *self.first_seqno.get_or_insert(r.seqno);
-                LinkInput::Request {
-                    tick: (r.seqno.wrapping_sub(first) % 65_536) as u16,
-                    received_ns: r.received_ns,
-                    late: false,
-                }
+        let r = match self.arm.poll(&mut self.host, deadline_ns) {
+            Polled::Request(r) => r,
+            Polled::Idle => return LinkInput::Idle,
+            Polled::Unreadable => return LinkInput::Other,
+            Polled::Lost => return LinkInput::LinkLost,
+        };
+        self.take(&r);
+        match r.robot.mci_state {
+            Some(MciState::Running) => self.running_seen = true,
+            Some(MciState::Stopped | MciState::Error) if self.running_seen => {
+                self.ended = true;
+                self.stops += 1;
+                let clean = r.robot.mci_state == Some(MciState::Stopped)
+                    && r.robot.rapid_exec_state != Some(RapidExecState::Stopped);
+                return LinkInput::AlterEnded {
+                    code: u16::from(!clean),
+                };
             }
-            Ok(None) => LinkInput::Idle,
-            Err(DriverError::Parse(_)) => LinkInput::Other,
-            Err(_) => {
-                self.io_errors += 1;
-                LinkInput::LinkLost
-            }
+            _ => {}
+        }
+        let first = *self.first_seqno.get_or_insert(r.seqno);
+        LinkInput::Request {
+            tick: (r.seqno.wrapping_sub(first) % 65_536) as u16,
+            received_ns: r.received_ns,
+            late: false,
         }
     }
 
@@ -271,21 +239,14 @@ impl AlterLink for EgmLink {
         // answering).
     }
 
-    fn ask_arm_pose(&mut self) -> bool {
-        self.asked_at = Some(self.requests);
-        true
+    fn arm_answer(&mut self) -> Option<ArmAnswer> {
+        self.arm
+            .answer()
+            .map(|(w_h_g, joints_deg)| ArmAnswer::Pose { w_h_g, joints_deg })
     }
 
-    fn arm_answer(&mut self) -> Option<ArmAnswer> {
-        let asked = self.asked_at?;
-        if self.requests <= asked {
-            return None;
-        }
-        self.asked_at = None;
-        Some(ArmAnswer::Pose {
-            w_h_g: self.pose,
-            joints_deg: self.joints_deg,
-        })
+    fn ask_arm_pose(&mut self) -> bool {
+        self.arm.ask()
     }
 
     fn last_missed(&mut self) {

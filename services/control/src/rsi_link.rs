@@ -27,7 +27,10 @@ use nalgebra::{Rotation3, Translation3, UnitQuaternion};
 use servo_config::link::RsiFrame;
 use servo_geometry::Transform;
 use servo_messages::LinkCountersV1;
-use servo_rsi::{DriverError, HostConfig, Pose, Request, UdpHost};
+use servo_rsi::udp_host::link::{
+    LinkState, Polled, first_request, host_link_counters, listen_addr,
+};
+use servo_rsi::{HostConfig, Pose, Request, UdpHost};
 
 use crate::{
     WorldCorrection,
@@ -84,24 +87,16 @@ pub struct RsiLink {
     last_delay: Option<u64>,
     /// Fresh requests superseded before the last poll (they were never answered).
     superseded_seen: u64,
-    /// The newest request's `RIst` and `AIPos`, and how many requests have come.
-    rist: Transform,
-    joints_deg: [f64; 6],
-    requests: u64,
-    /// The request count when the arm's pose was asked for.
-    asked_at: Option<u64>,
+    /// The newest request's `RIst` and `AIPos`, the requests and the asks for the pose.
+    arm: LinkState<Transform>,
     missed_reported: u64,
-    io_errors: u64,
 }
 
 impl RsiLink {
     /// Binds `listen` for the controller's cycle `cycle_ms`, replies of Type `sen_type`. Not
     /// real-time: before the loop.
     pub fn bind(cfg: &servo_config::link::RsiSection) -> anyhow::Result<Self> {
-        let listen: std::net::SocketAddr = cfg
-            .listen
-            .parse()
-            .map_err(|e| anyhow::anyhow!("link.rsi.listen {:?}: {e}", cfg.listen))?;
+        let listen = listen_addr("link.rsi.listen", &cfg.listen).map_err(anyhow::Error::msg)?;
         let host = HostConfig::cartesian_of(&cfg.sen_type, cfg.cycle_ms, cfg.ipoc_step())?;
         let host = UdpHost::bind(listen, host)?;
         Ok(Self {
@@ -114,12 +109,8 @@ impl RsiLink {
             first_ipoc: None,
             last_delay: None,
             superseded_seen: 0,
-            rist: Transform::identity(),
-            joints_deg: [0.0; 6],
-            requests: 0,
-            asked_at: None,
+            arm: LinkState::new(Transform::identity()),
             missed_reported: 0,
-            io_errors: 0,
         })
     }
 
@@ -131,41 +122,34 @@ impl RsiLink {
     /// Waits for the controller's first request until `deadline_ns`, answers it with no
     /// correction, and takes its `RIst` as the start pose: returns it and when it came.
     pub fn start(&mut self, deadline_ns: u64) -> anyhow::Result<(Transform, u64)> {
-        loop {
-            match self.host.recv(deadline_ns) {
-                Ok(Some(r)) => {
-                    self.take(&r);
-                    self.first_ipoc = Some(r.rob.ipoc);
-                    self.start = self.rist;
-                    self.target = self.rist;
-                    self.before = self.rist;
-                    self.host.reply(&[0.0; 6])?;
-                    return Ok((self.rist, r.received_ns));
-                }
-                Ok(None) => anyhow::bail!(
-                    "no <Rob> from the RSI controller on {} before the deadline: is RSI_MOVECORR running, and the ETHERNET object's IP_NUMBER and PORT this address?",
-                    self.local_addr().map(|a| a.to_string()).unwrap_or_default()
-                ),
-                Err(DriverError::Parse(_)) => continue,
-                Err(e) => return Err(e.into()),
-            }
-        }
+        let Some(r) = first_request(&mut self.host, deadline_ns)? else {
+            anyhow::bail!(
+                "no <Rob> from the RSI controller on {} before the deadline: is RSI_MOVECORR running, and the ETHERNET object's IP_NUMBER and PORT this address?",
+                self.local_addr().map(|a| a.to_string()).unwrap_or_default()
+            )
+        };
+        self.take(&r);
+        self.first_ipoc = Some(r.rob.ipoc);
+        self.start = self.arm.pose;
+        self.target = self.arm.pose;
+        self.before = self.arm.pose;
+        self.host.reply(&[0.0; 6])?;
+        Ok((self.arm.pose, r.received_ns))
     }
 
     /// Takes a fresh request in: the newest pose; returns whether it says our previous reply
     /// missed its cycle.
     fn take(&mut self, r: &Request) -> bool {
-        self.requests += 1;
-        self.rist = pose_to_transform(&r.rob.rist);
-        if let Some(j) = r.rob.aipos {
-            self.joints_deg = j.0;
-        }
+        self.arm.take(
+            Some(pose_to_transform(&r.rob.rist)),
+            r.rob.aipos.map(|j| j.0),
+        );
         // Cycles we never answered at all: never seen, or superseded before we read them.
         let gap = match r.sequence {
             servo_rsi::Sequence::Gap { missed } => missed,
             _ => 0,
         };
-        let superseded = self.host.host_counters().superseded;
+        let superseded = self.host.host_counters().exchange.superseded;
         let unanswered = gap + superseded.saturating_sub(self.superseded_seen);
         self.superseded_seen = superseded;
         let late = match (r.rob.delay, self.last_delay) {
@@ -180,45 +164,33 @@ impl RsiLink {
 
     /// The host's counters, for `control-summary.json`.
     pub fn summary_counters(&self) -> servo_report::HostLinkCounters {
-        let h = self.host.host_counters();
-        let d = self.host.counters();
+        let c = self.host.host_counters();
         servo_report::HostLinkCounters {
-            requests: h.requests,
-            replies: h.replies,
-            late_replies: h.controller_late_since_start(),
+            late_replies: c.controller_late_since_start(),
             missed_reported: self.missed_reported,
-            duplicates: h.repeated,
-            out_of_sequence: h.old + h.ipoc_gaps,
-            protocol_errors: h.parse_errors + self.io_errors + d.send_errors,
-            data_sent: d.sent,
-            data_received: d.datagrams,
-            ..Default::default()
+            ..host_link_counters(self.host.counters(), c.exchange, self.arm.io_errors)
         }
     }
 }
 
 impl AlterLink for RsiLink {
     fn poll(&mut self, deadline_ns: u64) -> LinkInput {
-        match self.host.recv(deadline_ns) {
-            Ok(Some(r)) => {
-                let late = self.take(&r);
-                if late {
-                    self.missed_reported += 1;
-                }
-                let first = *self.first_ipoc.get_or_insert(r.rob.ipoc);
-                let cycles = r.rob.ipoc.saturating_sub(first) / self.ipoc_step.max(1);
-                LinkInput::Request {
-                    tick: (cycles % 65_536) as u16,
-                    received_ns: r.received_ns,
-                    late,
-                }
-            }
-            Ok(None) => LinkInput::Idle,
-            Err(DriverError::Parse(_)) => LinkInput::Other,
-            Err(_) => {
-                self.io_errors += 1;
-                LinkInput::LinkLost
-            }
+        let r = match self.arm.poll(&mut self.host, deadline_ns) {
+            Polled::Request(r) => r,
+            Polled::Idle => return LinkInput::Idle,
+            Polled::Unreadable => return LinkInput::Other,
+            Polled::Lost => return LinkInput::LinkLost,
+        };
+        let late = self.take(&r);
+        if late {
+            self.missed_reported += 1;
+        }
+        let first = *self.first_ipoc.get_or_insert(r.rob.ipoc);
+        let cycles = r.rob.ipoc.saturating_sub(first) / self.ipoc_step.max(1);
+        LinkInput::Request {
+            tick: (cycles % 65_536) as u16,
+            received_ns: r.received_ns,
+            late,
         }
     }
 
@@ -235,25 +207,17 @@ impl AlterLink for RsiLink {
         // RSI ends on the controller's side (RSI_OFF, or its Timeout once we stop answering).
     }
 
+    fn last_missed(&mut self) {
+        self.target = self.before;
+    }
+
     fn ask_arm_pose(&mut self) -> bool {
-        self.asked_at = Some(self.requests);
-        true
+        self.arm.ask()
     }
 
     fn arm_answer(&mut self) -> Option<ArmAnswer> {
-        let asked = self.asked_at?;
-        if self.requests <= asked {
-            return None;
-        }
-        self.asked_at = None;
-        Some(ArmAnswer::Pose {
-            w_h_g: self.rist,
-            joints_deg: self.joints_deg,
-        })
-    }
-
-    fn last_missed(&mut self) {
-        self.target = self.before;
+        let (w_h_g, joints_deg) = self.arm.answer()?;
+        Some(ArmAnswer::Pose { w_h_g, joints_deg })
     }
 
     fn counters(&self) -> LinkCountersV1 {

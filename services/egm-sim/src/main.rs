@@ -4,13 +4,10 @@
 //! status: 0 after a clean end (including EGMRunPose done on `--cond-time-s`), 2 when EGM
 //! stopped on the comm timeout, 1 on an error.
 
-use std::net::{SocketAddr, ToSocketAddrs};
-use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::net::SocketAddr;
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::Parser;
 use egm_sim::{
     ArmModel, CorrFrame, Follow, Frame, IdealArm, Mode, PathMove, RunOptions, SimConfig, puma::Puma,
@@ -87,78 +84,13 @@ struct Args {
     /// Path correction: the move's duration, seconds.
     #[arg(long, default_value_t = 10.0)]
     path_duration_s: f64,
-    /// End cleanly after this many seconds.
-    #[arg(long)]
-    duration: Option<f64>,
-    /// Write the JSON summary here at exit.
-    #[arg(long)]
-    summary: Option<PathBuf>,
-    /// Run the cycle under SCHED_FIFO at this priority (refusal is reported, not fatal).
-    #[arg(long)]
-    fifo: Option<i32>,
-    /// The system's TOML (as `servo demo` writes it): the arm is then valii-sim's PUMA 560,
-    /// starting at `simulator.start_joints_deg`, its state published on
-    /// `<system.service_prefix>/robot_state`; the start pose is its pose.
-    #[arg(long)]
-    system_config: Option<PathBuf>,
-    /// Read the host's ADDR:PORT as the first line of stdin before the first cycle (the
-    /// supervisor tells it once control listens); the arm's state is published meanwhile.
-    #[arg(long, conflicts_with = "to")]
-    to_stdin: bool,
-}
-
-/// valii-sim's PUMA 560 at the system's start joints, publishing on `robot_state`.
-fn puma_of(path: &std::path::Path) -> Result<Puma> {
-    let sys = servo_config::SystemConfig::from_file(path)?;
-    let node = servo_messages::ipc::node("egm-sim")?;
-    let svc = servo_messages::ipc::robot_state(&node, &sys.system.service_prefix)?;
-    // One publisher per service: refused when another simulator publishes on it.
-    let publ = servo_messages::ipc::publisher(&svc)?;
-    let publish = Box::new(move |s: &servo_messages::RobotStateV1| {
-        // The node and service live as long as the publisher.
-        let _ = (&node, &svc);
-        let _ = publ.send_copy(*s);
-    });
-    Puma::new(
-        sys.simulator.start_joints_deg,
-        sys.simulator.arm_step_ms * 1e-3,
-        publish,
-    )
-    .map_err(|e| anyhow::anyhow!("simulator.start_joints_deg: {e}"))
-}
-
-/// The host's address from the first line of stdin; the arm's state is published every 10 ms
-/// while it is awaited.
-fn host_from_stdin(arm: &mut dyn ArmModel, at: Frame) -> Result<SocketAddr> {
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = std::io::stdin().read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    loop {
-        arm.cycle(&at, 0.0, servo_rt::monotonic_ns());
-        match rx.recv_timeout(Duration::from_millis(10)) {
-            Ok(line) => {
-                let t = line.trim();
-                return t
-                    .parse()
-                    .with_context(|| format!("--to-stdin: expected ADDR:PORT, got {t:?}"));
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
-            Err(_) => bail!("--to-stdin: stdin closed before the host's address came"),
-        }
-    }
+    /// `--duration`, `--summary`, `--fifo`, `--system-config`, `--to-stdin`.
+    #[command(flatten)]
+    common: servo_udp_sim::cli::SimArgs,
 }
 
 fn main() {
-    match run() {
-        Ok(code) => std::process::exit(code),
-        Err(e) => {
-            eprintln!("egm-sim: error: {e:#}");
-            std::process::exit(1);
-        }
-    }
+    servo_udp_sim::cli::main_of("egm-sim", run)
 }
 
 fn run() -> Result<i32> {
@@ -202,8 +134,10 @@ fn run() -> Result<i32> {
             bail!("{name} {v} is out of range");
         }
     }
-    let mut puma = match &a.system_config {
-        Some(p) => Some(puma_of(p)?),
+    let mut puma = match &a.common.system_config {
+        Some(p) => Some(Puma::from_arm(servo_udp_sim::cli::system_puma(
+            p, "egm-sim",
+        )?)),
         None => None,
     };
     let start = match &puma {
@@ -225,12 +159,10 @@ fn run() -> Result<i32> {
         None => &mut ideal,
     };
     let to: SocketAddr = match &a.to {
-        _ if a.to_stdin => host_from_stdin(arm, start)?,
-        Some(t) => t
-            .to_socket_addrs()
-            .with_context(|| format!("--to {t}"))?
-            .next()
-            .with_context(|| format!("--to {t}: no address"))?,
+        _ if a.common.to_stdin => servo_udp_sim::cli::host_from_stdin(|| {
+            arm.cycle(&start, 0.0, servo_rt::monotonic_ns());
+        })?,
+        Some(t) => servo_udp_sim::cli::resolve(t)?,
         None => bail!("--to ADDR:PORT (or --to-stdin) is needed"),
     };
     let path_move: [f64; 3] =
@@ -263,38 +195,22 @@ fn run() -> Result<i32> {
             seconds: a.path_duration_s,
         },
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
-    }
-    if let Some(p) = a.fifo
-        && let Err(e) = servo_rt::set_fifo(p)
-    {
-        eprintln!("egm-sim: SCHED_FIFO {p} refused, running at normal priority: {e}");
-    }
+    let stop = servo_udp_sim::cli::prepare("egm-sim", a.common.fifo)?;
     let opts = RunOptions {
         bind: a.bind,
         to,
-        duration: a.duration.map(Duration::from_secs_f64),
+        duration: a.common.duration.map(Duration::from_secs_f64),
     };
     eprintln!(
         "egm-sim: {} at {cycle_ms} ms to {to}, CommTimeout {:.3} s, LpFilter {} Hz, PosCorrGain {}, frame {}",
         a.mode, a.comm_timeout_s, a.lp_filter_hz, a.pos_corr_gain, a.frame
     );
     let summary = egm_sim::run(cfg, &opts, &stop, arm)?;
-    if let Some(p) = &puma
-        && p.refused() > 0
-    {
-        eprintln!(
-            "egm-sim: {} set points without a joint solution refused",
-            p.refused()
-        );
-    }
-    let json = serde_json::to_string_pretty(&summary)?;
-    if let Some(p) = &a.summary {
-        std::fs::write(p, &json).with_context(|| format!("writing {}", p.display()))?;
-    }
-    println!("{json}");
-    eprintln!("egm-sim: {}", summary.message);
-    Ok(if summary.stopped { 2 } else { 0 })
+    servo_udp_sim::cli::finish(
+        "egm-sim",
+        &summary,
+        &summary.run,
+        puma.as_ref().map(Puma::refused),
+        a.common.summary.as_deref(),
+    )
 }

@@ -40,11 +40,19 @@ impl Puma {
         step_s: f64,
         publish: Box<dyn FnMut(&RobotStateV1)>,
     ) -> Result<Self, servo_kinematics::IkError> {
-        let arm = PumaArm::new(start_joints_deg, step_s, publish)?;
-        Ok(Self {
+        Ok(Self::from_arm(PumaArm::new(
+            start_joints_deg,
+            step_s,
+            publish,
+        )?))
+    }
+
+    /// The arm `arm` (e.g. servo-udp-sim's system PUMA), its start pose where it is now.
+    pub fn from_arm(arm: PumaArm) -> Self {
+        Self {
             start: arm.measured(),
             arm,
-        })
+        }
     }
 
     /// The start pose (the arm's pose now).

@@ -1,129 +1,29 @@
-//! The simulator's loop on a UDP socket: on each absolute deadline of its own timer (one EGM
-//! cycle apart) it first reads what came in, then ends the cycle (on time or late, the comm
-//! timeout, the set point moved, the arm moved), then sends the next `EgmRobot`, then reads
-//! replies as they come until shortly before the next deadline ([`POLL_MARGIN_NS`]), and
-//! sleeps the rest on the timer. So a reply counts as on time exactly when it was read before
-//! the next message left. When EGM stops, one last message (mciState STOPPED) is sent and the
-//! loop ends.
+//! The simulator's loop on a UDP socket: servo-udp-sim's generic [`servo_udp_sim::run`] (on
+//! each deadline of its own timer, one EGM cycle apart: read what came in, end the cycle, send
+//! the next `EgmRobot`, read replies until shortly before the next deadline) driving this
+//! crate's [`Controller`] through [`SimController`]. Ending a cycle counts it on time or late,
+//! checks the comm timeout, moves the set point and the arm. So a reply counts as on time
+//! exactly when it was read before the next message left. When EGM stops, one last message
+//! (mciState STOPPED) is sent and the loop ends.
 //!
-//! A reply's arrival time is the kernel's stamp of the datagram (`SIOCGSTAMPNS`, moved from
-//! CLOCK_REALTIME to CLOCK_MONOTONIC), so replies read at the next wake-up are timed as
-//! exactly as those read at once; the read time is used when the kernel gives no stamp.
-//!
-//! Everything is allocated before the first cycle; the loop itself does not allocate.
+//! Real time: everything is allocated before the first cycle; the loop itself, and every
+//! method of the [`SimController`] here, must never allocate, block or panic.
 
-use std::io::ErrorKind;
-use std::net::{SocketAddr, UdpSocket};
-use std::os::fd::AsRawFd;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use hdrhistogram::Histogram;
 use servo_egm::WriteError;
-use servo_rt::{PeriodicTimer, RtError, monotonic_ns};
-use thiserror::Error;
+use servo_rt::Wake;
+use servo_udp_sim::{Ended, ReplyTiming, SimController};
+
+pub use servo_udp_sim::{LATE_SEND_NS, POLL_MARGIN_NS, RunOptions};
 
 use crate::controller::{Controller, Mode, ReplyOutcome, Reported, SimConfig, Stop};
 use crate::motion::{CorrFrame, Frame};
-use crate::summary::{End, LateCauses, Percentiles, SimSummary};
+use crate::summary::{End, LateCauses, SimSummary};
 
-/// Where the simulator talks.
-#[derive(Debug, Clone)]
-pub struct RunOptions {
-    /// The controller's own address (port 0: any).
-    pub bind: SocketAddr,
-    /// The host (the sensor): the UCdevice's remote address and port.
-    pub to: SocketAddr,
-    /// End cleanly after this long.
-    pub duration: Option<Duration>,
-}
-
-#[derive(Debug, Error)]
-pub enum RunError {
-    #[error("cannot bind UDP {addr}: {source}")]
-    Bind {
-        addr: SocketAddr,
-        source: std::io::Error,
-    },
-    #[error("UDP socket: {op}: {source}")]
-    Socket {
-        op: &'static str,
-        source: std::io::Error,
-    },
-    #[error("timer: {0}")]
-    Timer(#[from] RtError),
-    #[error("writing EgmRobot: {0}")]
-    Write(#[from] WriteError),
-}
-
-/// How long before the next deadline the loop stops polling and sleeps on the timer: a
-/// poll that wakes late must not make the timer skip a cycle. Replies arriving in this window
-/// are read at the wake-up, before the send, and timed by their kernel stamp.
-pub const POLL_MARGIN_NS: u64 = 1_000_000;
-
-/// A message that left this much after its deadline counts as sent late by the simulator.
-pub const LATE_SEND_NS: u64 = 1_000_000;
-
-/// Whether a datagram is ready on `fd` before `deadline_ns` (false at the deadline, or on an
-/// error of the wait).
-fn poll_until(fd: i32, deadline_ns: u64) -> bool {
-    deadline_ns > monotonic_ns() && servo_rt::fd::wait_readable(fd, deadline_ns).unwrap_or(false)
-}
-
-fn histogram() -> Histogram<u64> {
-    // 1 ns .. 100 s, 3 significant digits: preallocated, so recording never allocates.
-    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
-}
-
-struct Loop {
-    ctl: Controller,
-    rx: Box<[u8]>,
-    reply_lat: Histogram<u64>,
-    late_lat: Histogram<u64>,
-}
-
-impl Loop {
-    fn drain(&mut self, socket: &UdpSocket) -> Result<(), RunError> {
-        let fd = socket.as_raw_fd();
-        let offset = servo_rt::clock::realtime_minus_monotonic_ns();
-        loop {
-            match socket.recv_from(&mut self.rx) {
-                Ok((n, _)) => {
-                    let read = monotonic_ns();
-                    // A stamp later than the read is a clock step: use the read time.
-                    let now = servo_rt::fd::last_datagram_monotonic_ns(fd, offset)
-                        .filter(|&a| a <= read)
-                        .unwrap_or(read);
-                    let Some(d) = self.rx.get(..n) else { continue };
-                    match self.ctl.on_reply(d, now) {
-                        ReplyOutcome::OnTime { latency_ns } => {
-                            self.reply_lat.saturating_record(latency_ns.max(1));
-                        }
-                        ReplyOutcome::Late { latency_ns, .. } => {
-                            self.late_lat.saturating_record(latency_ns.max(1))
-                        }
-                        _ => {}
-                    }
-                }
-                Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        ErrorKind::Interrupted | ErrorKind::ConnectionRefused
-                    ) =>
-                {
-                    continue;
-                }
-                Err(source) => {
-                    return Err(RunError::Socket {
-                        op: "recv_from",
-                        source,
-                    });
-                }
-            }
-        }
-    }
-}
+/// The loop's errors (writing `EgmRobot`, the socket, the timer).
+pub type RunError = servo_udp_sim::RunError<WriteError>;
 
 /// An arm model (the PUMA 560 of valii-sim, [`crate::puma`], or [`IdealArm`]): it follows the
 /// set point and reports its pose.
@@ -146,6 +46,72 @@ impl ArmModel for IdealArm {
     }
 }
 
+/// The controller and its arm, as the generic loop drives them.
+struct Egm<'a> {
+    ctl: Controller,
+    arm: &'a mut dyn ArmModel,
+    cycle_s: f64,
+    /// Late cycles whose own message left late.
+    late_sent_late: u64,
+}
+
+impl Egm<'_> {
+    fn move_arm(&mut self, dt_s: f64, now_ns: u64) {
+        let r = self.arm.cycle(&self.ctl.setpoint(), dt_s, now_ns);
+        self.ctl.set_reported(r);
+    }
+}
+
+impl SimController for Egm<'_> {
+    type Stop = Stop;
+    type WriteError = WriteError;
+    const MESSAGE: &'static str = "EgmRobot";
+
+    fn start(&mut self, t0_ns: u64) {
+        self.move_arm(0.0, t0_ns);
+    }
+
+    fn on_reply(&mut self, datagram: &[u8], now_ns: u64) -> ReplyTiming {
+        match self.ctl.on_reply(datagram, now_ns) {
+            ReplyOutcome::OnTime { latency_ns } => ReplyTiming::OnTime { latency_ns },
+            ReplyOutcome::Late { latency_ns, .. } => ReplyTiming::Late { latency_ns },
+            _ => ReplyTiming::Other,
+        }
+    }
+
+    fn end_cycle(&mut self, wake: &Wake, sent_late: bool) -> Option<Stop> {
+        let mut stopped = None;
+        if let Some(o) = self.ctl.end_cycle(wake.scheduled_ns) {
+            if !o.on_time && sent_late {
+                self.late_sent_late += 1;
+            }
+            stopped = o.stopped;
+        }
+        self.move_arm(self.cycle_s, wake.scheduled_ns);
+        stopped
+    }
+
+    fn begin_cycle(&mut self, wake: &Wake, out: &mut [u8]) -> Result<Option<usize>, WriteError> {
+        self.ctl.begin_cycle(wake.scheduled_ns, out)
+    }
+
+    /// After EGM stopped: its last message. (At the other ends the message is written, so
+    /// the last seqno counts it, and not sent.)
+    fn last_message(
+        &mut self,
+        wake: &Wake,
+        why: &Ended<Stop>,
+        out: &mut [u8],
+    ) -> Result<Option<usize>, WriteError> {
+        let n = self.ctl.begin_cycle(wake.scheduled_ns, out)?;
+        Ok(n.filter(|_| matches!(why, Ended::Protocol(_))))
+    }
+
+    fn sent(&mut self, sent_ns: u64, _wake: &Wake) {
+        self.ctl.mark_sent(sent_ns);
+    }
+}
+
 /// Runs the simulated controller until `--duration`, `stop`, or EGM's stop, the arm following
 /// the set point.
 pub fn run(
@@ -154,109 +120,33 @@ pub fn run(
     stop: &AtomicBool,
     arm: &mut dyn ArmModel,
 ) -> Result<SimSummary, RunError> {
-    let socket = UdpSocket::bind(opts.bind).map_err(|source| RunError::Bind {
-        addr: opts.bind,
-        source,
-    })?;
-    socket
-        .set_nonblocking(true)
-        .map_err(|source| RunError::Socket {
-            op: "set_nonblocking",
-            source,
-        })?;
-    let fd = socket.as_raw_fd();
-    let mut lp = Loop {
+    let mut sim = Egm {
         ctl: Controller::new(cfg.clone()),
-        rx: vec![0u8; servo_egm::MAX_DATAGRAM].into_boxed_slice(),
-        reply_lat: histogram(),
-        late_lat: histogram(),
+        arm,
+        cycle_s: f64::from(cfg.cycle_ms) * 1e-3,
+        late_sent_late: 0,
     };
-    let mut wake_lat = histogram();
-    let mut tx = vec![0u8; servo_egm::MAX_DATAGRAM].into_boxed_slice();
-    let first_seqno = lp.ctl.seqno();
-    let mut send_errors = 0u64;
+    let first_seqno = sim.ctl.seqno();
     let period = Duration::from_millis(u64::from(cfg.cycle_ms));
-    let mut timer = PeriodicTimer::new(period)?;
-    let t0 = monotonic_ns();
-    let end_ns = opts
-        .duration
-        .map(|d| t0.saturating_add(d.as_nanos().min(u64::MAX as u128) as u64));
-    let cycle_s = f64::from(cfg.cycle_ms) * 1e-3;
-    let mut running = false;
-    let mut sent_late = 0u64;
-    let mut late_sent_late = 0u64;
-    let mut this_sent_late = false;
-    let r = arm.cycle(&lp.ctl.setpoint(), 0.0, t0);
-    lp.ctl.set_reported(r);
-    let end = loop {
-        let wake = timer.wait()?;
-        wake_lat.saturating_record(wake.latency_ns.max(1));
-        // Replies read before this send count for the cycle that is ending.
-        lp.drain(&socket)?;
-        let mut stopped = None;
-        if running {
-            if let Some(o) = lp.ctl.end_cycle(wake.scheduled_ns) {
-                if !o.on_time && this_sent_late {
-                    late_sent_late += 1;
-                }
-                stopped = o.stopped;
-            }
-            let r = arm.cycle(&lp.ctl.setpoint(), cycle_s, wake.scheduled_ns);
-            lp.ctl.set_reported(r);
-        }
-        let done = if let Some(s) = stopped {
-            Some(match s {
-                Stop::CommTimeout {
-                    silent_ns,
-                    cycle,
-                    seqno,
-                } => End::CommTimeout {
-                    silent_s: silent_ns as f64 * 1e-9,
-                    cycle,
-                    seqno,
-                },
-                Stop::Converged { cycle } => End::Converged { cycle },
-            })
-        } else if stop.load(Ordering::Relaxed) {
-            Some(End::Signal)
-        } else if end_ns.is_some_and(|e| wake.woke_ns >= e) {
-            Some(End::Duration {
-                seconds: (monotonic_ns() - t0) as f64 * 1e-9,
-            })
-        } else {
-            None
-        };
-        // After EGM stopped: its last message, then the end.
-        let Some(n) = lp.ctl.begin_cycle(wake.scheduled_ns, &mut tx)? else {
-            break done.unwrap_or(End::Signal);
-        };
-        if let Some(d) = done
-            && stopped.is_none()
-        {
-            break d;
-        }
-        let msg = tx.get(..n).unwrap_or(&[]);
-        // Stamped before the call: on loopback the datagram is in the host's socket before
-        // send_to returns.
-        let sent = monotonic_ns();
-        if socket.send_to(msg, opts.to).is_err() {
-            send_errors += 1;
-        }
-        this_sent_late = sent.saturating_sub(wake.scheduled_ns) > LATE_SEND_NS;
-        sent_late += u64::from(this_sent_late);
-        lp.ctl.mark_sent(sent);
-        if let Some(d) = done {
-            break d;
-        }
-        running = true;
-        let next = timer.next_deadline_ns().saturating_sub(POLL_MARGIN_NS);
-        while poll_until(fd, next) {
-            lp.drain(&socket)?;
-        }
+    let stats = servo_udp_sim::run(&mut sim, period, opts, stop)?;
+    let end = match stats.end {
+        Ended::Protocol(Stop::CommTimeout {
+            silent_ns,
+            cycle,
+            seqno,
+        }) => End::CommTimeout {
+            silent_s: silent_ns as f64 * 1e-9,
+            cycle,
+            seqno,
+        },
+        Ended::Protocol(Stop::Converged { cycle }) => End::Converged { cycle },
+        Ended::Signal => End::Signal,
+        Ended::Duration { seconds } => End::Duration { seconds },
     };
+    let (lp, sent_late, late_sent_late) = (&sim, stats.sent_late, sim.late_sent_late);
     let c = lp.ctl.counters();
     let stopped = matches!(end, End::CommTimeout { .. });
-    let message = match end {
+    let message = stats.end.message(c.cycles, |_| match end {
         End::CommTimeout {
             silent_s,
             cycle,
@@ -269,9 +159,8 @@ pub fn run(
             "EGMRunPose done: converged for \\CondTime {:.3} s (cycle {cycle})",
             cfg.cond_time_s.unwrap_or(0.0)
         ),
-        End::Duration { seconds } => format!("ran {seconds:.1} s: {} cycles", c.cycles),
-        End::Signal => format!("stopped by a signal after {} cycles", c.cycles),
-    };
+        End::Duration { .. } | End::Signal => String::new(),
+    });
     let pose7 = |f: &Frame| {
         let [x, y, z] = f.pos();
         let [w, i, j, k] = f.quaternion();
@@ -312,14 +201,12 @@ pub fn run(
             simulator_sent_late: late_sent_late,
         },
         sent_late,
-        stopped,
-        end,
-        message,
-        reply_latency: Percentiles::from_ns(&lp.reply_lat),
-        late_reply_latency: Percentiles::from_ns(&lp.late_lat),
-        wake_latency: Percentiles::from_ns(&wake_lat),
-        timer_overruns: timer.overruns(),
-        send_errors,
+        run: servo_udp_sim::RunEnd {
+            stopped,
+            end,
+            message,
+            timing: stats.timing,
+        },
         first_seqno,
         last_seqno: lp.ctl.seqno().wrapping_sub(1),
         start_pose: pose7(&cfg.start),

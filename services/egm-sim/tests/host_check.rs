@@ -211,15 +211,15 @@ fn targets_convergence_silence_and_the_comm_timeout() {
     assert!(stderr.contains("CommTimeout 0.300"), "{stderr}");
     let s = SimSummary::read(&summary).unwrap();
     assert!(
-        s.stopped && matches!(s.end, End::CommTimeout { .. }),
+        s.run.stopped && matches!(s.run.end, End::CommTimeout { .. }),
         "{:?}",
-        s.end
+        s.run.end
     );
-    assert!(s.message.contains("EGM stopped"), "{}", s.message);
+    assert!(s.run.message.contains("EGM stopped"), "{}", s.run.message);
     assert!(s.limited_cycles >= 9, "{}", s.limited_cycles);
     assert!(s.converged_cycles > 0);
     assert!(s.late >= 60, "the silences are late cycles: {}", s.late);
-    assert!(s.on_time > 0 && s.reply_latency.count == s.on_time);
+    assert!(s.on_time > 0 && s.run.timing.reply_latency.count == s.on_time);
     assert_eq!((s.invalid, s.wrong_kind), (0, 0));
     assert!((s.final_pose[0] - goal.pos_mm[0]).abs() < 0.01);
 }

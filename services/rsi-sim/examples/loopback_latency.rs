@@ -297,7 +297,7 @@ fn main() -> anyhow::Result<()> {
     );
     println!("simulator side:");
     line("round trip (send -> on-time reply read)", &round_trip);
-    let w = summary.wake_latency;
+    let w = summary.run.timing.wake_latency;
     println!(
         "  {:<50} n {:>6}  p50 {:>8.1}  p99 {:>8.1}  p99.9 {:>8.1}  max {:>8.1} us",
         "simulator wake-up lateness", w.count, w.p50_us, w.p99_us, w.p999_us, w.max_us
@@ -309,7 +309,10 @@ fn main() -> anyhow::Result<()> {
     );
     println!(
         "host counters: requests {}, superseded {}, ipoc_missed {}, controller Delay {}",
-        counters.requests, counters.superseded, counters.ipoc_missed, counters.controller_delay
+        counters.exchange.requests,
+        counters.exchange.superseded,
+        counters.exchange.missed,
+        counters.controller_delay
     );
     for l in late_lines.iter().take(50) {
         println!("{l}");

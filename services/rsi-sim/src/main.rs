@@ -4,10 +4,8 @@
 //! JSON summary on stdout and writes it to `--summary FILE`. Exit status: 0 after a clean end,
 //! 2 when RSI stopped (Timeout reached), 1 on an error.
 
-use std::net::{SocketAddr, ToSocketAddrs};
+use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
@@ -94,24 +92,9 @@ struct Args {
     /// Decimals of the values sent (the ETHERNET object's Precision).
     #[arg(long, default_value_t = 4)]
     precision: u8,
-    /// End cleanly after this many seconds.
-    #[arg(long)]
-    duration: Option<f64>,
-    /// Write the JSON summary here at exit.
-    #[arg(long)]
-    summary: Option<PathBuf>,
-    /// Run the cycle under SCHED_FIFO at this priority (refusal is reported, not fatal).
-    #[arg(long)]
-    fifo: Option<i32>,
-    /// The system's TOML (as `servo demo` writes it): the arm is then valii-sim's PUMA 560,
-    /// starting at `simulator.start_joints_deg`, its state published on
-    /// `<system.service_prefix>/robot_state`; the start pose is its pose.
-    #[arg(long)]
-    system_config: Option<PathBuf>,
-    /// Read the host's ADDR:PORT as the first line of stdin before the first cycle (the
-    /// supervisor tells it once control listens); the arm's state is published meanwhile.
-    #[arg(long, conflicts_with = "to")]
-    to_stdin: bool,
+    /// `--duration`, `--summary`, `--fifo`, `--system-config`, `--to-stdin`.
+    #[command(flatten)]
+    common: servo_udp_sim::cli::SimArgs,
 }
 
 fn six(v: &[f64], what: &str) -> Result<[f64; 6]> {
@@ -119,61 +102,8 @@ fn six(v: &[f64], what: &str) -> Result<[f64; 6]> {
         .map_err(|_| anyhow::anyhow!("{what} needs 6 values, got {}", v.len()))
 }
 
-/// valii-sim's PUMA 560 at the system's start joints, publishing on `robot_state`.
-fn puma_of(path: &std::path::Path, frame: CorrFrame) -> Result<Puma> {
-    let sys = servo_config::SystemConfig::from_file(path)?;
-    let node = servo_messages::ipc::node("rsi-sim")?;
-    let svc = servo_messages::ipc::robot_state(&node, &sys.system.service_prefix)?;
-    // One publisher per service: refused when another simulator publishes on it.
-    let publ = servo_messages::ipc::publisher(&svc)?;
-    let publish = Box::new(move |s: &servo_messages::RobotStateV1| {
-        // The node and service live as long as the publisher.
-        let _ = (&node, &svc);
-        let _ = publ.send_copy(*s);
-    });
-    Puma::new(
-        sys.simulator.start_joints_deg,
-        sys.simulator.arm_step_ms * 1e-3,
-        frame,
-        publish,
-    )
-    .map_err(|e| anyhow::anyhow!("simulator.start_joints_deg: {e}"))
-}
-
-/// The host's address from the first line of stdin; the arm's state is published every 10 ms
-/// while it is awaited.
-fn host_from_stdin(mut puma: Option<&mut Puma>) -> Result<SocketAddr> {
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = std::io::stdin().read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    loop {
-        if let Some(p) = puma.as_deref_mut() {
-            rsi_sim::ArmModel::cycle(p, &[0.0; 6], 0.0, servo_rt::monotonic_ns());
-        }
-        match rx.recv_timeout(Duration::from_millis(10)) {
-            Ok(line) => {
-                let t = line.trim();
-                return t
-                    .parse()
-                    .with_context(|| format!("--to-stdin: expected ADDR:PORT, got {t:?}"));
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
-            Err(_) => bail!("--to-stdin: stdin closed before the host's address came"),
-        }
-    }
-}
-
 fn main() {
-    match run() {
-        Ok(code) => std::process::exit(code),
-        Err(e) => {
-            eprintln!("rsi-sim: error: {e:#}");
-            std::process::exit(1);
-        }
-    }
+    servo_udp_sim::cli::main_of("rsi-sim", run)
 }
 
 fn run() -> Result<i32> {
@@ -190,24 +120,24 @@ fn run() -> Result<i32> {
         bail!("ONLYSEND=TRUE (no replies expected) is not simulated");
     }
     // The PUMA 560 and its state on iceoryx2, with the system's configuration.
-    let mut puma = match &a.system_config {
-        Some(p) => Some(puma_of(
-            p,
+    let mut puma = match &a.common.system_config {
+        Some(p) => Some(Puma::from_arm(
+            servo_udp_sim::cli::system_puma(p, "rsi-sim")?,
             if a.frame == "tool" {
                 CorrFrame::Tool
             } else {
                 CorrFrame::Base
             },
-        )?),
+        )),
         None => None,
     };
     let to: SocketAddr = match (&a.to, &file) {
-        _ if a.to_stdin => host_from_stdin(puma.as_mut())?,
-        (Some(t), _) => t
-            .to_socket_addrs()
-            .with_context(|| format!("--to {t}"))?
-            .next()
-            .with_context(|| format!("--to {t}: no address"))?,
+        _ if a.common.to_stdin => servo_udp_sim::cli::host_from_stdin(|| {
+            if let Some(p) = puma.as_mut() {
+                rsi_sim::ArmModel::cycle(p, &[0.0; 6], 0.0, servo_rt::monotonic_ns());
+            }
+        })?,
+        (Some(t), _) => servo_udp_sim::cli::resolve(t)?,
         (
             None,
             Some(EthernetConfig {
@@ -306,19 +236,11 @@ fn run() -> Result<i32> {
         precision: a.precision.min(9),
         send,
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
-    }
-    if let Some(p) = a.fifo
-        && let Err(e) = servo_rt::set_fifo(p)
-    {
-        eprintln!("rsi-sim: SCHED_FIFO {p} refused, running at normal priority: {e}");
-    }
+    let stop = servo_udp_sim::cli::prepare("rsi-sim", a.common.fifo)?;
     let opts = RunOptions {
         bind: a.bind,
         to,
-        duration: a.duration.map(Duration::from_secs_f64),
+        duration: a.common.duration.map(Duration::from_secs_f64),
     };
     eprintln!(
         "rsi-sim: {} ms cycle to {to}, Timeout {}, HOLDON {}, Sen Type {:?}, <{}>",
@@ -335,19 +257,11 @@ fn run() -> Result<i32> {
         &mut |_| {},
         puma.as_mut().map(|p| p as &mut dyn rsi_sim::ArmModel),
     )?;
-    if let Some(p) = &puma
-        && p.refused() > 0
-    {
-        eprintln!(
-            "rsi-sim: {} set points without a joint solution refused",
-            p.refused()
-        );
-    }
-    let json = serde_json::to_string_pretty(&summary)?;
-    if let Some(p) = &a.summary {
-        std::fs::write(p, &json).with_context(|| format!("writing {}", p.display()))?;
-    }
-    println!("{json}");
-    eprintln!("rsi-sim: {}", summary.message);
-    Ok(if summary.stopped { 2 } else { 0 })
+    servo_udp_sim::cli::finish(
+        "rsi-sim",
+        &summary,
+        &summary.run,
+        puma.as_ref().map(Puma::refused),
+        a.common.summary.as_deref(),
+    )
 }

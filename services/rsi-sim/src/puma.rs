@@ -49,16 +49,24 @@ impl Puma {
         frame: CorrFrame,
         publish: Box<dyn FnMut(&RobotStateV1)>,
     ) -> Result<Self, servo_kinematics::IkError> {
-        Ok(Self {
-            arm: PumaArm::new(start_joints_deg, step_s, publish)?,
+        Ok(Self::from_arm(
+            PumaArm::new(start_joints_deg, step_s, publish)?,
+            frame,
+        ))
+    }
+
+    /// The start pose (the arm's pose now), as RSI reports it.
+    /// The arm `arm` (e.g. servo-udp-sim's system PUMA) corrected in `frame`.
+    pub fn from_arm(arm: PumaArm, frame: CorrFrame) -> Self {
+        Self {
+            arm,
             frame: match frame {
                 CorrFrame::Base => AlterFrame::World,
                 CorrFrame::Tool => AlterFrame::Tool,
             },
-        })
+        }
     }
 
-    /// The start pose (the arm's pose now), as RSI reports it.
     pub fn pose(&self) -> Pose {
         pose_of(&self.arm.measured())
     }

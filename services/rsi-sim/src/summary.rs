@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Percentiles of a latency, microseconds: the type the run's report reads them with.
-pub use servo_report::SimPercentiles as Percentiles;
+pub use servo_udp_sim::Percentiles;
 
 /// How the run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -51,21 +51,9 @@ pub struct SimSummary {
     /// Cycles whose correction the rate limit or the bounds changed.
     pub limited_cycles: u64,
     pub max_consecutive_late: u64,
-    /// RSI stopped (Timeout reached); the process exits non-zero.
-    pub stopped: bool,
-    pub end: End,
-    /// One line saying how it ended.
-    pub message: String,
-    /// On-time replies: from the message's send to the reply read, on the simulator's
-    /// CLOCK_MONOTONIC.
-    pub reply_latency: Percentiles,
-    /// Replies that came after their cycle ended, from their own cycle's send.
-    pub late_reply_latency: Percentiles,
-    /// The simulator's own wake-up lateness at each cycle's deadline.
-    pub wake_latency: Percentiles,
-    /// Cycles the simulator's timer skipped (it overran a whole period).
-    pub timer_overruns: u64,
-    pub send_errors: u64,
+    /// Whether the protocol stopped the run, how it ended, its message, and the loop's timing.
+    #[serde(flatten)]
+    pub run: servo_udp_sim::RunEnd<End>,
     pub first_ipoc: u64,
     pub last_ipoc: u64,
     /// X Y Z A B C.
@@ -80,9 +68,6 @@ pub struct SimSummary {
 impl SimSummary {
     /// Reads a summary file.
     pub fn read(path: &std::path::Path) -> anyhow::Result<Self> {
-        use anyhow::Context;
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+        servo_udp_sim::cli::read_summary(path)
     }
 }

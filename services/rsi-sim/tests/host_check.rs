@@ -259,7 +259,11 @@ fn echo_corrections_late_recovery_and_timeout_stop() {
         assert!(sim.running(), "rsi-sim stopped after round {round}");
     }
     let c = host.udp.host_counters();
-    assert!(c.superseded >= 118, "unanswered requests: {}", c.superseded);
+    assert!(
+        c.exchange.superseded >= 118,
+        "unanswered requests: {}",
+        c.exchange.superseded
+    );
     assert!(c.controller_late_since_start() >= 120);
 
     // 3. No more replies: after Timeout late cycles in a row RSI stops; nothing more is sent.
@@ -286,10 +290,10 @@ fn echo_corrections_late_recovery_and_timeout_stop() {
         "a clear message on stderr: {stderr}"
     );
     let s = SimSummary::read(&summary).unwrap();
-    assert!(s.stopped);
+    assert!(s.run.stopped);
     assert!(
         matches!(
-            s.end,
+            s.run.end,
             End::Timeout {
                 consecutive_late: 100,
                 timeout: 100,
@@ -297,11 +301,11 @@ fn echo_corrections_late_recovery_and_timeout_stop() {
             }
         ),
         "{:?}",
-        s.end
+        s.run.end
     );
     assert_eq!(s.max_consecutive_late, 100);
     assert!(s.late >= 220, "late {}", s.late);
-    assert!(s.on_time > 0 && s.reply_latency.count == s.on_time);
+    assert!(s.on_time > 0 && s.run.timing.reply_latency.count == s.on_time);
     assert_eq!(s.invalid, 0);
     assert!(near(s.final_pose, target(korr), 1e-9), "{:?}", s.final_pose);
     assert_eq!(s.first_ipoc, IPOC0);
@@ -330,8 +334,8 @@ fn holdon_zero_heads_back_to_the_start_while_replies_are_missing() {
     let (status, _) = sim.wait_exit(Duration::from_secs(20));
     assert_eq!(status.code(), Some(0), "a signal ends the run cleanly");
     let s = SimSummary::read(&summary).unwrap();
-    assert!(!s.stopped);
-    assert_eq!(s.end, End::Signal);
+    assert!(!s.run.stopped);
+    assert_eq!(s.run.end, End::Signal);
     assert_eq!(s.holdon, 0);
     assert!(s.late >= 20);
 }

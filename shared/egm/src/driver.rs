@@ -2,228 +2,31 @@
 //! (its `Remote Address` and `Remote Port Number` in the Transmission Protocol configuration);
 //! replies go to the address each request came from.
 //!
-//! [`UdpHost::bind`] allocates the socket and the buffers; afterwards every method is real-time
-//! safe: no allocation, no blocking beyond `ppoll`'s wait up to the deadline given (the socket
-//! is non-blocking), no panic. `std`'s `recv_from` and `send_to` build their errors from the
-//! OS error number, which does not allocate.
+//! The socket, the receive/poll loop and the counters are servo-udp-host's generic
+//! [`servo_udp_host::UdpHost`] (reached through `Deref`: `recv`, `counters`, `local_addr`,
+//! ...); this adds EGM's replies, a pose target or a path correction.
 //!
-//! When several datagrams are queued (the host fell behind), [`UdpHost::recv`] reads them all
-//! and returns the newest fresh request: the older ones are counted as superseded, since the
-//! controller will count them late whatever we do.
+//! [`UdpHost::bind`] allocates the socket and the buffers; afterwards every method is real-time
+//! safe: no allocation, no blocking beyond `ppoll`'s wait up to the deadline given, no panic.
 
-use std::io::ErrorKind;
-use std::net::{SocketAddr, UdpSocket};
-use std::os::fd::AsRawFd;
+use std::net::SocketAddr;
 
-use servo_rt::monotonic_ns;
-
-use crate::error::{DriverError, OpenError, ParseError};
-use crate::host::{EgmHost, HostCounters, Request};
+use crate::error::{DriverError, OpenError};
+use crate::host::EgmHost;
 use crate::values::{PathCorr, PoseTarget};
 
-/// Largest datagram read; larger ones are cut by the kernel and then fail to parse.
-pub const MAX_DATAGRAM: usize = 4096;
+pub use servo_udp_host::{Arrival, DriverCounters, MAX_DATAGRAM};
 
-/// Counters of the socket side.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct DriverCounters {
-    /// `recv` calls that reached their deadline with no fresh request.
-    pub timeouts: u64,
-    /// Datagrams read.
-    pub datagrams: u64,
-    /// Datagrams that did not parse (each also returned once as an error).
-    pub parse_errors: u64,
-    /// Replies sent.
-    pub sent: u64,
-    /// Sends that failed.
-    pub send_errors: u64,
-}
-
-/// A datagram's arrival as the kernel stamped it, when asked for (see
-/// [`UdpHost::set_kernel_stamps`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Arrival {
-    /// CLOCK_REALTIME ns of the datagram's arrival in the socket (SIOCGSTAMPNS).
-    pub kernel_realtime_ns: u64,
-}
-
-/// The host end of EGM on UDP.
-#[derive(Debug)]
-pub struct UdpHost {
-    socket: UdpSocket,
-    host: EgmHost,
-    rx: Box<[u8]>,
-    tx: Box<[u8]>,
-    peer: Option<SocketAddr>,
-    counters: DriverCounters,
-    stamps: bool,
-    last_arrival: Option<Arrival>,
-}
-
-fn errno_of(e: &std::io::Error) -> i32 {
-    e.raw_os_error().unwrap_or(0)
+servo_udp_host::protocol_driver! {
+    /// The host end of EGM on UDP.
+    pub struct UdpHost(EgmHost);
 }
 
 impl UdpHost {
-    /// Binds `addr` (e.g. `0.0.0.0:49152`, or port 0 for any) and prepares the buffers. Not
+    /// Binds `addr` (e.g. `0.0.0.0:6510`, or port 0 for any) and prepares the buffers. Not
     /// real-time: call before the loop.
     pub fn bind(addr: SocketAddr) -> Result<Self, OpenError> {
-        let host = EgmHost::new();
-        let socket = UdpSocket::bind(addr).map_err(|source| OpenError::Bind { addr, source })?;
-        socket
-            .set_nonblocking(true)
-            .map_err(|source| OpenError::Configure {
-                addr,
-                op: "set_nonblocking",
-                source,
-            })?;
-        Ok(Self {
-            socket,
-            host,
-            rx: vec![0u8; MAX_DATAGRAM].into_boxed_slice(),
-            tx: vec![0u8; MAX_DATAGRAM].into_boxed_slice(),
-            peer: None,
-            counters: DriverCounters::default(),
-            stamps: false,
-            last_arrival: None,
-        })
-    }
-
-    /// The address bound (the port chosen when 0 was asked).
-    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
-        self.socket.local_addr()
-    }
-
-    /// Read the kernel's arrival stamp of each request (one `ioctl(SIOCGSTAMPNS)` per
-    /// datagram): for measurements that tell a late datagram from a late thread.
-    pub fn set_kernel_stamps(&mut self, on: bool) {
-        self.stamps = on;
-    }
-
-    /// The kernel's arrival stamp of the last request returned, when stamps are on.
-    pub fn last_arrival(&self) -> Option<Arrival> {
-        self.last_arrival
-    }
-
-    pub fn host(&self) -> &EgmHost {
-        &self.host
-    }
-
-    pub fn host_counters(&self) -> HostCounters {
-        self.host.counters()
-    }
-
-    pub fn counters(&self) -> DriverCounters {
-        self.counters
-    }
-
-    /// Where the last request came from (replies go there).
-    pub fn peer(&self) -> Option<SocketAddr> {
-        self.peer
-    }
-
-    fn poll_until(&self, deadline_ns: u64) -> Result<bool, DriverError> {
-        servo_rt::fd::wait_readable(self.socket.as_raw_fd(), deadline_ns).map_err(|e| {
-            DriverError::Io {
-                op: "ppoll",
-                errno: errno_of(&e),
-            }
-        })
-    }
-
-    fn kernel_stamp(&self) -> Option<Arrival> {
-        servo_rt::fd::last_datagram_realtime_ns(self.socket.as_raw_fd())
-            .map(|kernel_realtime_ns| Arrival { kernel_realtime_ns })
-    }
-
-    /// Reads every datagram queued now; returns the newest fresh request among them.
-    fn drain(&mut self) -> Result<Option<Request>, DriverError> {
-        let mut newest: Option<Request> = None;
-        let mut first_error: Option<ParseError> = None;
-        // Bounded: a flood cannot keep the loop here past a few cycles' worth of datagrams.
-        for _ in 0..64 {
-            match self.socket.recv_from(&mut self.rx) {
-                Ok((n, from)) => {
-                    let now = monotonic_ns();
-                    self.counters.datagrams += 1;
-                    let Some(dgram) = self.rx.get(..n) else {
-                        continue;
-                    };
-                    match self.host.on_datagram(now, dgram) {
-                        Ok(r) if r.sequence.is_fresh() => {
-                            self.peer = Some(from);
-                            if self.stamps {
-                                self.last_arrival = self.kernel_stamp();
-                            }
-                            newest = Some(r);
-                        }
-                        Ok(_) => {}
-                        Err(e) => {
-                            self.counters.parse_errors += 1;
-                            first_error.get_or_insert(e);
-                        }
-                    }
-                }
-                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                Err(e) if e.kind() == ErrorKind::Interrupted => continue,
-                // A previous reply's ICMP "port unreachable" (the controller went away).
-                Err(e) if e.kind() == ErrorKind::ConnectionRefused => continue,
-                Err(e) => {
-                    return Err(DriverError::Io {
-                        op: "recv_from",
-                        errno: errno_of(&e),
-                    });
-                }
-            }
-        }
-        match (newest, first_error) {
-            (Some(r), _) => Ok(Some(r)),
-            (None, Some(e)) => Err(DriverError::Parse(e)),
-            (None, None) => Ok(None),
-        }
-    }
-
-    /// Waits until a fresh request arrives or CLOCK_MONOTONIC reaches `deadline_ns`
-    /// (`Ok(None)`). A datagram that does not parse is returned as an error (the next call
-    /// goes on waiting); repeated and old ones are counted and skipped.
-    pub fn recv(&mut self, deadline_ns: u64) -> Result<Option<Request>, DriverError> {
-        loop {
-            if let Some(r) = self.drain()? {
-                return Ok(Some(r));
-            }
-            if monotonic_ns() >= deadline_ns || !self.poll_until(deadline_ns)? {
-                // One last look: a datagram may have come in with the deadline.
-                if let Some(r) = self.drain()? {
-                    return Ok(Some(r));
-                }
-                self.counters.timeouts += 1;
-                return Ok(None);
-            }
-        }
-    }
-
-    fn send(&mut self, n: usize) -> Result<(), DriverError> {
-        let Some(peer) = self.peer else {
-            return Err(DriverError::Reply(crate::error::ReplyError::NoRequest));
-        };
-        let msg = self.tx.get(..n).unwrap_or(&[]);
-        match self.socket.send_to(msg, peer) {
-            Ok(sent) if sent == n => {
-                self.counters.sent += 1;
-                Ok(())
-            }
-            Ok(sent) => {
-                self.counters.send_errors += 1;
-                Err(DriverError::ShortSend { sent, len: n })
-            }
-            Err(e) => {
-                self.counters.send_errors += 1;
-                Err(DriverError::Io {
-                    op: "send_to",
-                    errno: errno_of(&e),
-                })
-            }
-        }
+        servo_udp_host::UdpHost::bind(addr, EgmHost::new()).map(Self)
     }
 
     /// Replies to the pending request with an `EgmSensor` pose target (and a speed reference
@@ -233,15 +36,12 @@ impl UdpHost {
         target: &PoseTarget,
         speed: Option<&[f64; 6]>,
     ) -> Result<u32, DriverError> {
-        let (seqno, n) = self.host.reply_pose(target, speed, &mut self.tx)?;
-        self.send(n)?;
-        Ok(seqno)
+        self.0
+            .reply_with(|host, tx| host.reply_pose(target, speed, tx))
     }
 
     /// Replies to the pending request with an `EgmSensorPathCorr`.
     pub fn reply_path_corr(&mut self, corr: &PathCorr) -> Result<u32, DriverError> {
-        let (seqno, n) = self.host.reply_path_corr(corr, &mut self.tx)?;
-        self.send(n)?;
-        Ok(seqno)
+        self.0.reply_with(|host, tx| host.reply_path_corr(corr, tx))
     }
 }

@@ -100,40 +100,17 @@ pub enum WriteError {
     },
 }
 
-/// The host could not reply.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
-pub enum ReplyError {
-    #[error("no request to answer: each request is answered once")]
-    NoRequest,
-    #[error(transparent)]
-    Write(#[from] WriteError),
-}
+/// The host could not reply (no request pending, or the message not written).
+pub type ReplyError = servo_udp_host::ReplyError<WriteError>;
 
-/// Errors of the UDP host driver in the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
-pub enum DriverError {
-    #[error("UDP {op} failed: errno {errno}")]
-    Io { op: &'static str, errno: i32 },
-    #[error("datagram from the controller unreadable: {0}")]
-    Parse(#[from] ParseError),
-    #[error(transparent)]
-    Reply(#[from] ReplyError),
-    #[error("sent {sent} of {len} bytes")]
-    ShortSend { sent: usize, len: usize },
+/// Errors of the UDP host driver in the loop (servo-udp-host's, with EGM's errors).
+pub type DriverError = servo_udp_host::DriverError<ParseError, WriteError>;
+
+impl From<ParseError> for DriverError {
+    fn from(e: ParseError) -> Self {
+        Self::Parse(e)
+    }
 }
 
 /// Binding the host's socket failed (before the loop: may carry text).
-#[derive(Debug, Error)]
-pub enum OpenError {
-    #[error("cannot bind UDP {addr}: {source}")]
-    Bind {
-        addr: std::net::SocketAddr,
-        source: std::io::Error,
-    },
-    #[error("cannot configure UDP socket {addr}: {op}: {source}")]
-    Configure {
-        addr: std::net::SocketAddr,
-        op: &'static str,
-        source: std::io::Error,
-    },
-}
+pub use servo_udp_host::OpenError;

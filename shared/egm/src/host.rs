@@ -10,32 +10,15 @@
 //! Each request is answered at most once; a newer request replaces an unanswered one (counted
 //! as superseded). Real time: after [`EgmHost::new`] nothing allocates, blocks or panics.
 
+use servo_udp_host::{Exchange, ExchangeCounts};
+
 use crate::error::{ParseError, ReplyError};
 use crate::robot::{RobotMsg, parse_robot};
 use crate::sensor::SensorWriter;
 use crate::values::{MciState, PathCorr, PoseTarget};
 
-/// How a request's seqno relates to the last one seen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Sequence {
-    /// The first request since start.
-    First,
-    /// One after the last.
-    Next,
-    /// Later than one after: `missed` controller cycles were never seen.
-    Gap { missed: u32 },
-    /// The same seqno again (a duplicate datagram): not answered.
-    Repeated,
-    /// Older than the last one seen (reordered): not answered.
-    Old,
-}
-
-impl Sequence {
-    /// A request worth answering.
-    pub fn is_fresh(self) -> bool {
-        matches!(self, Self::First | Self::Next | Self::Gap { .. })
-    }
-}
+/// How a request's seqno relates to the last one seen (it wraps at 2^32).
+pub type Sequence = servo_udp_host::Sequence<u32>;
 
 /// One message from the controller and how it fits the sequence.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,21 +33,10 @@ pub struct Request {
 /// The host's counters, cumulative since start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct HostCounters {
-    /// Datagrams given to [`EgmHost::on_datagram`].
-    pub datagrams: u64,
-    /// Of those, unreadable as `EgmRobot` (or without a header seqno).
-    pub parse_errors: u64,
-    /// Fresh requests (first, next or after a gap).
-    pub requests: u64,
-    /// Controller cycles never seen: the sum of the gaps' `missed`.
-    pub seq_missed: u64,
-    /// Gaps in the seqno sequence.
-    pub seq_gaps: u64,
-    pub repeated: u64,
-    pub old: u64,
-    /// Fresh requests replaced by a newer one before they were answered.
-    pub superseded: u64,
-    pub replies: u64,
+    /// Datagrams, unreadable ones (or without a header seqno), fresh requests, seqno gaps and
+    /// the cycles they missed, repeated and old seqnos, superseded requests, replies
+    /// (servo-udp-host's bookkeeping).
+    pub exchange: ExchangeCounts,
     /// Fresh requests whose mciState was not MCI_RUNNING (EGM stopped or in error).
     pub not_running: u64,
 }
@@ -74,9 +46,9 @@ pub struct HostCounters {
 pub struct EgmHost {
     writer: SensorWriter,
     last_seqno: Option<u32>,
-    /// The fresh request not yet answered: its seqno and tm.
-    pending: Option<(u32, u32)>,
-    counters: HostCounters,
+    /// The fresh request not yet answered (its seqno and tm) and the counts.
+    exchange: Exchange<(u32, u32)>,
+    not_running: u64,
 }
 
 impl Default for EgmHost {
@@ -90,37 +62,33 @@ impl EgmHost {
         Self {
             writer: SensorWriter::new(),
             last_seqno: None,
-            pending: None,
-            counters: HostCounters::default(),
+            exchange: Exchange::new(),
+            not_running: 0,
         }
     }
 
     pub fn counters(&self) -> HostCounters {
-        self.counters
+        HostCounters {
+            exchange: self.exchange.counts(),
+            not_running: self.not_running,
+        }
     }
 
     /// The seqno of the request waiting for its reply, if any.
     pub fn pending(&self) -> Option<u32> {
-        self.pending.map(|p| p.0)
+        self.exchange.pending().map(|p| p.0)
     }
 
     /// Takes one datagram from the controller, received at `now_ns`. A request must carry a
     /// header seqno.
     pub fn on_datagram(&mut self, now_ns: u64, datagram: &[u8]) -> Result<Request, ParseError> {
-        self.counters.datagrams += 1;
-        let robot = match parse_robot(datagram).and_then(|r| match r.header.seqno {
+        let parsed = parse_robot(datagram).and_then(|r| match r.header.seqno {
             Some(s) => Ok((r, s)),
             None => Err(ParseError::Missing {
                 field: "header.seqno",
             }),
-        }) {
-            Ok(r) => r,
-            Err(e) => {
-                self.counters.parse_errors += 1;
-                return Err(e);
-            }
-        };
-        let (robot, seqno) = robot;
+        });
+        let (robot, seqno) = self.exchange.datagram(parsed)?;
         let sequence = match self.last_seqno {
             None => Sequence::First,
             Some(last) => match seqno.wrapping_sub(last) {
@@ -130,24 +98,14 @@ impl EgmHost {
                 _ => Sequence::Old,
             },
         };
-        match sequence {
-            Sequence::Repeated => self.counters.repeated += 1,
-            Sequence::Old => self.counters.old += 1,
-            s => {
-                if let Sequence::Gap { missed } = s {
-                    self.counters.seq_gaps += 1;
-                    self.counters.seq_missed += u64::from(missed);
-                }
-                self.counters.requests += 1;
-                if robot.mci_state != Some(MciState::Running) {
-                    self.counters.not_running += 1;
-                }
-                if self.pending.is_some() {
-                    self.counters.superseded += 1;
-                }
-                self.pending = Some((seqno, robot.header.tm.unwrap_or(0)));
-                self.last_seqno = Some(seqno);
+        if self
+            .exchange
+            .request(sequence, (seqno, robot.header.tm.unwrap_or(0)))
+        {
+            if robot.mci_state != Some(MciState::Running) {
+                self.not_running += 1;
             }
+            self.last_seqno = Some(seqno);
         }
         Ok(Request {
             robot,
@@ -165,10 +123,10 @@ impl EgmHost {
         speed: Option<&[f64; 6]>,
         out: &mut [u8],
     ) -> Result<(u32, usize), ReplyError> {
-        let (seqno, tm) = self.pending.ok_or(ReplyError::NoRequest)?;
-        let n = self.writer.pose_target(seqno, tm, target, speed, out)?;
-        self.pending = None;
-        self.counters.replies += 1;
+        let writer = &mut self.writer;
+        let ((seqno, _), n) = self
+            .exchange
+            .answer(|(seqno, tm)| writer.pose_target(seqno, tm, target, speed, out))?;
         Ok((seqno, n))
     }
 
@@ -178,11 +136,33 @@ impl EgmHost {
         corr: &PathCorr,
         out: &mut [u8],
     ) -> Result<(u32, usize), ReplyError> {
-        let (seqno, tm) = self.pending.ok_or(ReplyError::NoRequest)?;
-        let n = self.writer.path_correction(seqno, tm, corr, out)?;
-        self.pending = None;
-        self.counters.replies += 1;
+        let writer = &mut self.writer;
+        let ((seqno, _), n) = self
+            .exchange
+            .answer(|(seqno, tm)| writer.path_correction(seqno, tm, corr, out))?;
         Ok((seqno, n))
+    }
+}
+
+/// The generic driver's view of the host: `EgmRobot` in, the seqno's sequence.
+impl servo_udp_host::HostProtocol for EgmHost {
+    type Counters = HostCounters;
+    type ParseError = ParseError;
+
+    fn counters(&self) -> HostCounters {
+        EgmHost::counters(self)
+    }
+
+    type Request = Request;
+
+    fn is_fresh(r: &Request) -> bool {
+        r.sequence.is_fresh()
+    }
+
+    type WriteError = crate::error::WriteError;
+
+    fn on_datagram(&mut self, now_ns: u64, datagram: &[u8]) -> Result<Request, ParseError> {
+        EgmHost::on_datagram(self, now_ns, datagram)
     }
 }
 
@@ -265,13 +245,14 @@ mod tests {
             })
         ));
         let c = h.counters();
-        assert_eq!(c.datagrams, 8);
-        assert_eq!(c.parse_errors, 2);
-        assert_eq!(c.requests, 4);
-        assert_eq!((c.seq_gaps, c.seq_missed), (1, 2));
-        assert_eq!((c.repeated, c.old), (1, 1));
-        assert_eq!(c.superseded, 3);
-        assert_eq!(c.replies, 1);
+        let x = c.exchange;
+        assert_eq!(x.datagrams, 8);
+        assert_eq!(x.parse_errors, 2);
+        assert_eq!(x.requests, 4);
+        assert_eq!((x.gaps, x.missed), (1, 2));
+        assert_eq!((x.repeated, x.old), (1, 1));
+        assert_eq!(x.superseded, 3);
+        assert_eq!(x.replies, 1);
         assert_eq!(c.not_running, 0);
         assert_eq!(h.pending(), None);
     }

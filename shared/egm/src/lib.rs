@@ -67,6 +67,9 @@ pub mod wire;
 /// own encoding and decoding).
 pub use abbegm::msg;
 
+/// The generic host (its driver, errors and control-link parts) the protocol builds on.
+pub use servo_udp_host as udp_host;
+
 pub use driver::{Arrival, DriverCounters, MAX_DATAGRAM, UdpHost};
 pub use error::{DriverError, OpenError, ParseError, ReplyError, WireErrorKind, WriteError};
 pub use host::{EgmHost, HostCounters, Request, Sequence};

@@ -6,6 +6,8 @@
 //! is then counted as superseded: the controller will count it late). Real time: after
 //! [`RsiHost::new`] nothing allocates, blocks or panics.
 
+use servo_udp_host::{Exchange, ExchangeCounts};
+
 use crate::error::{ConfigError, ParseError, ReplyError};
 use crate::limits::RsiCycle;
 use crate::rob::{RobMsg, parse_rob};
@@ -55,28 +57,9 @@ impl HostConfig {
     }
 }
 
-/// How a request's IPOC relates to the last one seen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Sequence {
-    /// The first request since start.
-    First,
-    /// One step after the last.
-    Next,
-    /// Later than one step: `missed` controller cycles were never seen (rounded down when the
-    /// gap is not a whole number of steps).
-    Gap { missed: u64 },
-    /// The same IPOC again (a duplicate datagram): not answered.
-    Repeated,
-    /// Older than the last one seen (reordered): not answered.
-    Old,
-}
-
-impl Sequence {
-    /// A request worth answering.
-    pub fn is_fresh(self) -> bool {
-        matches!(self, Self::First | Self::Next | Self::Gap { .. })
-    }
-}
+/// How a request's IPOC relates to the last one seen; a gap's `missed` is rounded down when
+/// it is not a whole number of IPOC steps.
+pub type Sequence = servo_udp_host::Sequence<u64>;
 
 /// One message from the controller and how it fits the sequence.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -90,26 +73,11 @@ pub struct Request {
 /// The host's counters, cumulative since start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct HostCounters {
-    /// Datagrams given to [`RsiHost::on_datagram`].
-    pub datagrams: u64,
-    /// Of those, unreadable as `<Rob>`.
-    pub parse_errors: u64,
-    /// Fresh requests (first, next or after a gap).
-    pub requests: u64,
-    /// Controller cycles never seen: the sum of the gaps' `missed`.
-    pub ipoc_missed: u64,
-    /// Gaps in the IPOC sequence (each counts once, however many cycles it spans).
-    pub ipoc_gaps: u64,
+    /// Datagrams, unreadable ones, fresh requests, IPOC gaps and the cycles they missed,
+    /// repeated and old IPOCs, superseded requests, replies (servo-udp-host's bookkeeping).
+    pub exchange: ExchangeCounts,
     /// Gaps that were not a whole number of IPOC steps.
     pub ipoc_irregular: u64,
-    /// A request's IPOC seen again.
-    pub repeated: u64,
-    /// A request older than the last one seen.
-    pub old: u64,
-    /// Fresh requests replaced by a newer one before they were answered.
-    pub superseded: u64,
-    /// Replies written.
-    pub replies: u64,
     /// The controller's late-reply counter (`Delay D`) in the last request that had it.
     pub controller_delay: u64,
     /// Its value in the first request that had it (the counter starts with RSI_ON, not with us).
@@ -129,8 +97,8 @@ impl HostCounters {
 pub struct RsiHost {
     config: HostConfig,
     last_ipoc: Option<u64>,
-    /// The fresh request not yet answered.
-    pending: Option<u64>,
+    /// The fresh request not yet answered (its IPOC) and the counts.
+    exchange: Exchange<u64>,
     seen_delay: bool,
     counters: HostCounters,
 }
@@ -141,7 +109,7 @@ impl RsiHost {
         Ok(Self {
             config,
             last_ipoc: None,
-            pending: None,
+            exchange: Exchange::new(),
             seen_delay: false,
             counters: HostCounters::default(),
         })
@@ -152,24 +120,20 @@ impl RsiHost {
     }
 
     pub fn counters(&self) -> HostCounters {
-        self.counters
+        HostCounters {
+            exchange: self.exchange.counts(),
+            ..self.counters
+        }
     }
 
     /// The IPOC of the request waiting for its reply, if any.
     pub fn pending(&self) -> Option<u64> {
-        self.pending
+        self.exchange.pending()
     }
 
     /// Takes one datagram from the controller, received at `now_ns`.
     pub fn on_datagram(&mut self, now_ns: u64, datagram: &[u8]) -> Result<Request, ParseError> {
-        self.counters.datagrams += 1;
-        let rob = match parse_rob(datagram) {
-            Ok(r) => r,
-            Err(e) => {
-                self.counters.parse_errors += 1;
-                return Err(e);
-            }
-        };
+        let rob = self.exchange.datagram(parse_rob(datagram))?;
         let step = self.config.ipoc_step;
         let sequence = match self.last_ipoc {
             None => Sequence::First,
@@ -186,27 +150,14 @@ impl RsiHost {
                 }
             }
         };
-        match sequence {
-            Sequence::Repeated => self.counters.repeated += 1,
-            Sequence::Old => self.counters.old += 1,
-            s => {
-                if let Sequence::Gap { missed } = s {
-                    self.counters.ipoc_gaps += 1;
-                    self.counters.ipoc_missed += missed;
+        if self.exchange.request(sequence, rob.ipoc) {
+            self.last_ipoc = Some(rob.ipoc);
+            if let Some(d) = rob.delay {
+                if !self.seen_delay {
+                    self.seen_delay = true;
+                    self.counters.controller_delay_first = d;
                 }
-                self.counters.requests += 1;
-                if self.pending.is_some() {
-                    self.counters.superseded += 1;
-                }
-                self.pending = Some(rob.ipoc);
-                self.last_ipoc = Some(rob.ipoc);
-                if let Some(d) = rob.delay {
-                    if !self.seen_delay {
-                        self.seen_delay = true;
-                        self.counters.controller_delay_first = d;
-                    }
-                    self.counters.controller_delay = d;
-                }
+                self.counters.controller_delay = d;
             }
         }
         Ok(Request {
@@ -220,11 +171,27 @@ impl RsiHost {
     /// kind's keys) into `out`; returns the IPOC echoed and the length. A request is answered
     /// once: a second call is [`ReplyError::NoRequest`].
     pub fn reply(&mut self, korr: &[f64; 6], out: &mut [u8]) -> Result<(u64, usize), ReplyError> {
-        let ipoc = self.pending.ok_or(ReplyError::NoRequest)?;
-        let n = write_sen(&self.config.sen, ipoc, korr, out)?;
-        self.pending = None;
-        self.counters.replies += 1;
-        Ok((ipoc, n))
+        let sen = &self.config.sen;
+        self.exchange.answer(|ipoc| write_sen(sen, ipoc, korr, out))
+    }
+}
+
+impl servo_udp_host::HostProtocol for RsiHost {
+    type Request = Request;
+    type ParseError = ParseError;
+    type WriteError = crate::error::WriteError;
+    type Counters = HostCounters;
+
+    fn on_datagram(&mut self, now_ns: u64, datagram: &[u8]) -> Result<Request, ParseError> {
+        RsiHost::on_datagram(self, now_ns, datagram)
+    }
+
+    fn is_fresh(request: &Request) -> bool {
+        request.sequence.is_fresh()
+    }
+
+    fn counters(&self) -> HostCounters {
+        RsiHost::counters(self)
     }
 }
 
@@ -292,16 +259,17 @@ mod tests {
         );
         assert!(h.on_datagram(0, b"<Rob>").is_err());
         let c = h.counters();
-        assert_eq!(c.datagrams, 7);
-        assert_eq!(c.parse_errors, 1);
-        assert_eq!(c.requests, 4);
-        assert_eq!(c.ipoc_missed, 2);
-        assert_eq!(c.ipoc_gaps, 1);
+        let x = c.exchange;
+        assert_eq!(x.datagrams, 7);
+        assert_eq!(x.parse_errors, 1);
+        assert_eq!(x.requests, 4);
+        assert_eq!(x.missed, 2);
+        assert_eq!(x.gaps, 1);
         assert_eq!(c.ipoc_irregular, 1);
-        assert_eq!(c.repeated, 1);
-        assert_eq!(c.old, 1);
-        assert_eq!(c.superseded, 2, "100 and 104 were never answered");
-        assert_eq!(c.replies, 1);
+        assert_eq!(x.repeated, 1);
+        assert_eq!(x.old, 1);
+        assert_eq!(x.superseded, 2, "100 and 104 were never answered");
+        assert_eq!(x.replies, 1);
         assert_eq!(c.controller_delay, 9);
         assert_eq!(c.controller_late_since_start(), 4);
         assert_eq!(h.pending(), Some(122));

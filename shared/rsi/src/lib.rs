@@ -42,6 +42,9 @@ pub mod sen;
 pub mod writer;
 pub mod xml;
 
+/// The generic host (its driver, errors and control-link parts) the protocol builds on.
+pub use servo_udp_host as udp_host;
+
 pub use driver::{Arrival, DriverCounters, MAX_DATAGRAM, UdpHost};
 pub use error::{
     ConfigError, DriverError, Element, OpenError, ParseError, ReplyError, WriteError, XmlError,

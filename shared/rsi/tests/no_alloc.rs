@@ -46,7 +46,7 @@ fn host_cycles_do_not_allocate() {
         }
     });
     assert_eq!(n, 0, "allocations in 1000 host cycles");
-    assert_eq!(host.counters().replies, 1001);
+    assert_eq!(host.counters().exchange.replies, 1001);
 }
 
 #[test]

@@ -2,10 +2,15 @@
 //! every request with one constant correction and printing the counters once a second: the
 //! check of cable and link before servoing a real arm, and the driver-vs-simulator soak
 //! (`--duration-s 600 --check`). `--robot kuka-rsi` does the same for KUKA RSI over UDP
-//! ([`rsi`]), `--robot abb-egm` for ABB EGM over UDP ([`egm`]).
+//! ([`rsi`]), `--robot abb-egm` for ABB EGM over UDP ([`egm`]), both through [`udp`]'s one
+//! command for UDP robots.
 
 pub mod egm;
 pub mod rsi;
+pub mod udp;
+mod valii;
+
+use valii::SimChild;
 
 use std::process::ExitCode;
 
@@ -75,107 +80,32 @@ pub struct LinkArgs {
     pub json: bool,
 }
 
-/// A `valii-sim --pty` child process.
-struct SimChild {
-    child: std::process::Child,
-    path: String,
-}
-
-impl SimChild {
-    fn spawn(
-        baud: u32,
-        config: Option<&std::path::Path>,
-        duration_s: Option<f64>,
-        extra: &[String],
-    ) -> Result<Self> {
-        use std::io::BufRead;
-        let exe = std::env::current_exe()
-            .ok()
-            .and_then(|p| p.parent().map(|d| d.join("valii-sim")))
-            .filter(|p| p.exists())
-            .unwrap_or_else(|| "valii-sim".into());
-        let mut cmd = std::process::Command::new(&exe);
-        cmd.args(["--pty", "--baud", &baud.to_string()])
-            .stdout(std::process::Stdio::piped());
-        if let Some(c) = config {
-            cmd.arg("--config").arg(c);
-        }
-        if let Some(d) = duration_s {
-            cmd.args(["--duration-s", &(d + 10.0).to_string()]);
-        }
-        cmd.args(extra);
-        let mut child = cmd
-            .spawn()
-            .with_context(|| format!("starting {}", exe.display()))?;
-        let mut line = String::new();
-        let out = child.stdout.as_mut().context("valii-sim stdout")?;
-        std::io::BufReader::new(out).read_line(&mut line)?;
-        let path = line
-            .strip_prefix("pty ")
-            .map(|p| p.trim().to_string())
-            .with_context(|| format!("valii-sim printed {line:?}, expected `pty <path>`"))?;
-        Ok(Self { child, path })
-    }
-
-    /// Stops the simulator (SIGTERM) and prints its report.
-    fn finish(mut self) {
-        // SAFETY: kill(2) on our own child.
-        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
-        let mut rest = String::new();
-        if let Some(out) = self.child.stdout.as_mut() {
-            let _ = std::io::Read::read_to_string(out, &mut rest);
-        }
-        let _ = self.child.wait();
-        for l in rest.lines() {
-            println!("valii-sim: {l}");
-        }
-    }
-}
-
 pub fn run(a: LinkArgs) -> Result<ExitCode> {
     let cfg = SystemConfig::load(a.config.as_deref())?;
     if let Some(path) = &a.replay {
         return replay(path, &cfg, a.json);
     }
-    if a.robot == "abb-egm" {
+    if a.robot == "abb-egm" || a.robot == "kuka-rsi" {
         let korr: [f64; 6] = a.correction.as_slice().try_into().map_err(|_| {
             anyhow::anyhow!(
                 "--correction: expected 6 values, got {}",
                 a.correction.len()
             )
         })?;
-        return egm::run(
-            &cfg,
-            &egm::EgmRun {
-                port: a.port.as_deref(),
-                sim: a.sim,
-                correction: korr,
-                duration_s: a.duration_s,
-                check: a.check,
-                quiet: a.quiet,
-                no_rt: a.no_rt,
-            },
-        );
-    }
-    if a.robot == "kuka-rsi" {
-        let korr: [f64; 6] = a.correction.as_slice().try_into().map_err(|_| {
-            anyhow::anyhow!(
-                "--correction: expected 6 values, got {}",
-                a.correction.len()
-            )
-        })?;
-        return rsi::run(
-            &cfg,
-            &rsi::RsiRun {
-                port: a.port.as_deref(),
-                sim: a.sim,
-                correction: korr,
-                duration_s: a.duration_s,
-                check: a.check,
-                quiet: a.quiet,
-                no_rt: a.no_rt,
-            },
-        );
+        let run = udp::UdpRun {
+            port: a.port.as_deref(),
+            sim: a.sim,
+            correction: korr,
+            duration_s: a.duration_s,
+            check: a.check,
+            quiet: a.quiet,
+            no_rt: a.no_rt,
+        };
+        return if a.robot == "abb-egm" {
+            udp::run::<egm::Egm>(&cfg, &run)
+        } else {
+            udp::run::<rsi::Rsi>(&cfg, &run)
+        };
     }
     if a.port.is_none() && !a.sim {
         anyhow::bail!("--port: the VAL II's serial port (or --sim) is needed");

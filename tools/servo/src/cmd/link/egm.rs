@@ -7,94 +7,24 @@
 //! servoing a real arm. `--sim` starts `egm-sim` sending to this host. `--check` fails the run
 //! on an unreadable datagram, a request whose mciState is not RUNNING, a reply p99 (request
 //! read to reply sent) of 0.5 ms or more, and, with `--sim`, any cycle egm-sim counted late
-//! (EGM itself reports none).
+//! (EGM itself reports none). The command itself is [`super::udp`]'s; this is EGM's part of it.
 
-use std::{
-    net::SocketAddr,
-    process::{Child, Command, ExitCode, Stdio},
-};
+use std::net::SocketAddr;
 
-use anyhow::{Context, Result, bail};
-use hdrhistogram::Histogram;
+use anyhow::Result;
 use nalgebra::{Rotation3, Translation3, UnitQuaternion};
 use servo_config::SystemConfig;
 use servo_control::egm_link::{egm_to_transform, transform_to_target};
 use servo_egm::{PoseTarget, UdpHost};
-use servo_rt::monotonic_ns;
 
-use super::rsi::parse_port;
+use super::udp::{Counts, Served, UdpRobot, UdpRun, served};
 
-/// The reply time `--check` allows at p99.
-const CHECK_P99_NS: u64 = 500_000;
-
-/// What the command is asked.
+/// The EGM host, answering with one pose target (made from the first feedBack pose).
 #[derive(Debug)]
-pub struct EgmRun<'a> {
-    pub port: Option<&'a str>,
-    pub sim: bool,
-    /// X, Y, Z (mm), A, B, C (degrees) from the start pose.
-    pub correction: [f64; 6],
-    pub duration_s: Option<f64>,
-    pub check: bool,
-    pub quiet: bool,
-    /// Normal priority (otherwise `[processes.control]`'s placement).
-    pub no_rt: bool,
-}
-
-/// An `egm-sim` sending to us; its summary (stdout) is read at the end.
-struct SimChild(Child);
-
-impl SimChild {
-    fn spawn(to: SocketAddr, cfg: &SystemConfig, duration_s: Option<f64>) -> Result<Self> {
-        let exe = std::env::current_exe()
-            .ok()
-            .and_then(|p| p.parent().map(|d| d.join("egm-sim")))
-            .filter(|p| p.exists())
-            .unwrap_or_else(|| "egm-sim".into());
-        let e = &cfg.link.egm;
-        let mut cmd = Command::new(&exe);
-        cmd.args(["--to", &to.to_string()])
-            .args(["--cycle-ms", &e.cycle_ms.to_string()])
-            .args(["--comm-timeout-s", &e.comm_timeout_s.to_string()])
-            .args(["--lp-filter-hz", &e.lp_filter_hz.to_string()])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
-        if let Some(d) = duration_s {
-            cmd.args(["--duration", &(d + 5.0).to_string()]);
-        }
-        let child = cmd
-            .spawn()
-            .with_context(|| format!("starting {}", exe.display()))?;
-        Ok(Self(child))
-    }
-
-    /// Stops it (SIGTERM), prints what it said, and returns the cycles it counted late.
-    fn finish(mut self) -> Option<u64> {
-        // SAFETY: kill(2) on our own child, not yet reaped.
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-        let (mut out, mut err) = (String::new(), String::new());
-        if let Some(o) = self.0.stdout.as_mut() {
-            let _ = std::io::Read::read_to_string(o, &mut out);
-        }
-        if let Some(e) = self.0.stderr.as_mut() {
-            let _ = std::io::Read::read_to_string(e, &mut err);
-        }
-        let _ = self.0.wait();
-        for l in err.lines() {
-            println!("{l}");
-        }
-        let s: serde_json::Value = serde_json::from_str(&out).ok()?;
-        println!(
-            "egm-sim: {} cycles, {} on time, {} late ({} replies after their window, {} cycles without any); reply p99 {} us on its clock",
-            s["cycles"],
-            s["on_time"],
-            s["late"],
-            s["late_causes"]["reply_after_window"],
-            s["late_causes"]["no_reply_in_window"],
-            s["reply_latency"]["p99_us"]
-        );
-        s["late"].as_u64()
-    }
+pub struct Egm {
+    host: UdpHost,
+    correction: [f64; 6],
+    target: Option<PoseTarget>,
 }
 
 /// The start pose `(pos, quaternion)` with `c` applied.
@@ -109,163 +39,116 @@ fn target_of(pos: &[f64; 3], q: &[f64; 4], c: &[f64; 6]) -> Option<PoseTarget> {
     )))
 }
 
-pub fn run(cfg: &SystemConfig, a: &EgmRun<'_>) -> Result<ExitCode> {
-    let e = &cfg.link.egm;
-    let listen = match (a.port, a.sim) {
-        (Some(p), _) => parse_port(p)?,
-        (None, true) => "127.0.0.1:0".parse().expect("a literal address"),
-        (None, false) => e
-            .listen
-            .parse()
-            .with_context(|| format!("link.egm.listen {:?}", e.listen))?,
-    };
-    let mut host = UdpHost::bind(listen)?;
-    let local = host.local_addr()?;
-    println!(
-        "servo link: EGM host on udp:{local}, {} ms cycle, correction {:?} (mm, deg) from the first feedBack pose",
-        e.cycle_ms, a.correction
-    );
-    let sim = if a.sim {
-        let to = if local.ip().is_unspecified() {
-            SocketAddr::from(([127, 0, 0, 1], local.port()))
-        } else {
-            local
-        };
-        Some(SimChild::spawn(to, cfg, a.duration_s)?)
-    } else {
-        None
-    };
-    // After the simulator started, so that it does not inherit the real-time placement.
-    if !a.no_rt {
-        match cfg.processes.control.rt_setup().apply() {
-            Ok(r) => eprintln!("servo link: real-time setup: {}", r.summary()),
-            Err(e) => {
-                eprintln!("servo link: notice: real-time setup refused ({e}); running without it")
-            }
-        }
+impl UdpRobot for Egm {
+    const SIM: &'static str = "egm-sim";
+    const LISTEN_KEY: &'static str = "link.egm.listen";
+
+    fn listen(cfg: &SystemConfig) -> &str {
+        &cfg.link.egm.listen
     }
-    let stop = crate::cmd::stop_flag()?;
-    let mut reply_ns = Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)?;
-    let start = monotonic_ns();
-    let end = a.duration_s.map(|d| start + (d * 1e9) as u64);
-    let mut next_print = start + 1_000_000_000;
-    let mut errors = 0u64;
-    let silent_ns = 10_000_000_000u64;
-    let mut last_request = start;
-    let mut target: Option<PoseTarget> = None;
-    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-        let now = monotonic_ns();
-        if end.is_some_and(|e| now >= e) {
-            break;
-        }
-        if now - last_request > silent_ns {
-            if let Some(s) = sim {
-                s.finish();
+
+    fn bind(_cfg: &SystemConfig, addr: SocketAddr, a: &UdpRun<'_>) -> Result<Self> {
+        Ok(Self {
+            host: UdpHost::bind(addr)?,
+            correction: a.correction,
+            target: None,
+        })
+    }
+
+    fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.host.local_addr()
+    }
+
+    fn banner(&self, cfg: &SystemConfig, local: SocketAddr, a: &UdpRun<'_>) -> String {
+        format!(
+            "servo link: EGM host on udp:{local}, {} ms cycle, correction {:?} (mm, deg) from the first feedBack pose",
+            cfg.link.egm.cycle_ms, a.correction
+        )
+    }
+
+    fn silence() -> (&'static str, &'static str) {
+        (
+            "EgmRobot",
+            "is EGMRunPose running, and the UCdevice's remote address and port this address?",
+        )
+    }
+
+    fn sim_args(cfg: &SystemConfig) -> (Vec<String>, bool) {
+        let e = &cfg.link.egm;
+        let args = [
+            ("--cycle-ms", e.cycle_ms.to_string()),
+            ("--comm-timeout-s", e.comm_timeout_s.to_string()),
+            ("--lp-filter-hz", e.lp_filter_hz.to_string()),
+        ];
+        (
+            args.into_iter().flat_map(|(k, v)| [k.into(), v]).collect(),
+            true,
+        )
+    }
+
+    fn serve(&mut self, deadline_ns: u64) -> Served {
+        let got = self.host.recv(deadline_ns);
+        served(got, |req| {
+            if self.target.is_none() {
+                self.target = req
+                    .robot
+                    .feedback_pose()
+                    .and_then(|(p, q)| target_of(p, q, &self.correction));
             }
-            bail!(
-                "no EgmRobot on udp:{local} for {} s: is EGMRunPose running, and the UCdevice's remote address and port this address?",
-                silent_ns / 1_000_000_000
-            );
-        }
-        match host.recv(now + 100_000_000) {
-            Ok(Some(req)) => {
-                last_request = req.received_ns;
-                if target.is_none() {
-                    target = req
-                        .robot
-                        .feedback_pose()
-                        .and_then(|(p, q)| target_of(p, q, &a.correction));
-                }
-                let Some(t) = target else {
-                    errors += 1;
-                    eprintln!(
-                        "servo link: EgmRobot {} has no feedBack pose: nothing to answer with",
+            let Some(t) = self.target else {
+                return Served::Unanswerable {
+                    received_ns: req.received_ns,
+                    why: format!(
+                        "EgmRobot {} has no feedBack pose: nothing to answer with",
                         req.seqno
-                    );
-                    continue;
+                    ),
                 };
-                match host.reply_pose(&t, None) {
-                    Ok(_) => {
-                        let took = monotonic_ns().saturating_sub(req.received_ns).max(1);
-                        let _ = reply_ns.record(took);
-                    }
-                    Err(e) => {
-                        errors += 1;
-                        eprintln!("servo link: reply: {e}");
-                    }
-                }
+            };
+            Served::Request {
+                received_ns: req.received_ns,
+                reply: self
+                    .host
+                    .reply_pose(&t, None)
+                    .map(drop)
+                    .map_err(|e| e.to_string()),
             }
-            Ok(None) => {}
-            Err(e) => {
-                errors += 1;
-                eprintln!("servo link: {e}");
-            }
-        }
-        if !a.quiet && monotonic_ns() >= next_print {
-            next_print += 1_000_000_000;
-            let c = host.host_counters();
-            println!(
-                "requests {} replies {} not running {} gaps {} superseded {} | reply p50 {:.1} us p99 {:.1} us",
-                c.requests,
-                c.replies,
-                c.not_running,
-                c.seq_gaps,
-                c.superseded,
-                reply_ns.value_at_quantile(0.5) as f64 * 1e-3,
-                reply_ns.value_at_quantile(0.99) as f64 * 1e-3
-            );
+        })
+    }
+
+    fn counts(&self) -> Counts {
+        let c = self.host.host_counters();
+        Counts {
+            unreadable: self.host.counters().parse_errors,
+            gaps: "seqno",
+            flag: ("not running", "", c.not_running),
+            exchange: c.exchange,
         }
     }
-    let c = host.host_counters();
-    let d = host.counters();
-    let p99 = reply_ns.value_at_quantile(0.99);
-    println!(
-        "servo link: {} requests, {} replies, not running {}, seqno gaps {}, superseded {}, unreadable {}, errors {errors}; reply p50 {:.1} us p99 {:.1} us max {:.1} us",
-        c.requests,
-        c.replies,
-        c.not_running,
-        c.seq_gaps,
-        c.superseded,
-        d.parse_errors,
-        reply_ns.value_at_quantile(0.5) as f64 * 1e-3,
-        p99 as f64 * 1e-3,
-        reply_ns.max() as f64 * 1e-3
-    );
-    let sim_late = sim.and_then(SimChild::finish);
-    if a.check {
-        let mut failed = Vec::new();
-        if c.requests == 0 {
-            failed.push("no request came".to_string());
-        }
+
+    fn sim_summary(s: &serde_json::Value) {
+        println!(
+            "egm-sim: {} cycles, {} on time, {} late ({} replies after their window, {} cycles without any); reply p99 {} us on its clock",
+            s["cycles"],
+            s["on_time"],
+            s["late"],
+            s["late_causes"]["reply_after_window"],
+            s["late_causes"]["no_reply_in_window"],
+            s["reply_latency"]["p99_us"]
+        );
+    }
+
+    fn check(&self, sim: Option<&serde_json::Value>, failed: &mut Vec<String>) {
+        let c = self.host.host_counters();
         if c.not_running > 0 {
             failed.push(format!(
                 "{} requests with mciState not RUNNING",
                 c.not_running
             ));
         }
-        if let Some(l) = sim_late.filter(|&l| l > 0) {
+        if let Some(l) = sim.and_then(|s| s["late"].as_u64()).filter(|&l| l > 0) {
             failed.push(format!("{l} cycles egm-sim counted late"));
         }
-        if d.parse_errors > 0 || errors > 0 {
-            failed.push(format!(
-                "{} unreadable datagrams, {errors} errors",
-                d.parse_errors
-            ));
-        }
-        if p99 >= CHECK_P99_NS {
-            failed.push(format!(
-                "reply p99 {:.1} us, not under {} us",
-                p99 as f64 * 1e-3,
-                CHECK_P99_NS / 1000
-            ));
-        }
-        if !failed.is_empty() {
-            println!("CHECK FAILED: {}", failed.join("; "));
-            return Ok(ExitCode::FAILURE);
-        }
-        println!("CHECK PASSED");
     }
-    Ok(ExitCode::SUCCESS)
 }
 
 #[cfg(test)]
