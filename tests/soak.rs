@@ -7,7 +7,7 @@
 use std::{process::Command, time::Duration};
 
 use servo_integration::{ONE_AT_A_TIME, binary, config_file, run_with_timeout};
-use servo_report::soak::{SoakCheck, SoakReport};
+use servo_report::soak::{SoakCheck, SoakCheckKind, SoakReport};
 
 #[test]
 fn a_short_soak_passes_its_checks() {
@@ -58,22 +58,25 @@ fn a_short_soak_passes_its_checks() {
             String::from_utf8_lossy(&o.stderr)
         )
     });
-    let check = |name: &str| -> &SoakCheck {
-        soak.checks
-            .iter()
-            .find(|c| c.name == name)
-            .unwrap_or_else(|| panic!("no check {name}: {soak:?}"))
+    let check = |kind: SoakCheckKind| -> &SoakCheck {
+        soak.check(kind)
+            .unwrap_or_else(|| panic!("no check {kind:?}: {soak:?}"))
     };
     let by = servo_integration::misses_by_cause(&soak.report);
-    assert_eq!(by.unexplained, 0, "{}", check("missed replies").detail);
+    assert_eq!(
+        by.unexplained,
+        0,
+        "{}",
+        check(SoakCheckKind::MissedReplies).detail
+    );
     // ALTER ran to the end of the soak: an early end fails the test, whoever's misses ended
     // it (the miss policy is widened to 0.7 s above, so only a real fault of the system does).
-    let alter = check("alter to the end");
+    let alter = check(SoakCheckKind::AlterToTheEnd);
     assert!(
         alter.pass,
         "ALTER did not run to the end: {} (missed replies: {}; failure {:?})\n{text}",
         alter.detail,
-        check("missed replies").detail,
+        check(SoakCheckKind::MissedReplies).detail,
         soak.report.failure
     );
     let f = &soak.faults;
@@ -87,17 +90,11 @@ fn a_short_soak_passes_its_checks() {
     let link = soak.report.link.expect("the host's link counters");
     assert!(link.naks_received >= 1, "{link:?}");
     assert!(link.duplicates >= 1, "{link:?}");
-    for name in [
-        "alter to the end",
-        "per-tick limit",
-        "poses back within 1 s",
-        "memory flat",
-        "logs intact",
-    ] {
-        let c = check(name);
-        assert!(c.pass, "{name}: {}\n{text}", c.detail);
+    for kind in &SoakCheckKind::ALL[1..] {
+        let c = check(*kind);
+        assert!(c.pass, "{}: {}\n{text}", kind.name(), c.detail);
     }
-    let missed = check("missed replies");
+    let missed = check(SoakCheckKind::MissedReplies);
     let ticks = soak.report.alter_ticks.unwrap_or(0);
     assert!(ticks > 900, "{ticks} ticks in 30 s");
     let host_missed = soak.report.missed_replies.unwrap_or(0);

@@ -160,7 +160,7 @@ pub fn run(a: SoakArgs) -> anyhow::Result<ExitCode> {
         println!(
             "  {} {:26} {}",
             if c.pass { "PASS" } else { "FAIL" },
-            c.name,
+            c.kind.name(),
             c.detail
         );
     }
@@ -172,7 +172,8 @@ pub fn run(a: SoakArgs) -> anyhow::Result<ExitCode> {
         checks: checks
             .into_iter()
             .map(|c| SoakCheck {
-                name: c.name.to_string(),
+                kind: c.kind,
+                name: c.kind.name().to_string(),
                 pass: c.pass,
                 detail: c.detail,
                 value: c.value,

@@ -3,7 +3,7 @@
 //! second of every vision fault; every process's memory flat; every histogram log and the
 //! telemetry readable to the end.
 
-use servo_report::RunReport;
+use servo_report::{RunReport, soak::SoakCheckKind};
 use servo_supervisor::{FaultPlan, Role, Run};
 
 use super::TICK_S;
@@ -16,7 +16,7 @@ const MEMORY_MIN_SAMPLES: usize = 6;
 /// One check's verdict.
 #[derive(Debug)]
 pub struct Check {
-    pub name: &'static str,
+    pub kind: SoakCheckKind,
     pub pass: bool,
     pub detail: String,
     /// The figures behind it.
@@ -55,7 +55,7 @@ pub fn all(
         .filter(|m| m.cause == servo_report::MissCause::HostLate && !m.host_handling_late())
         .collect();
     checks.push(Check {
-        name: "missed replies",
+        kind: SoakCheckKind::MissedReplies,
         pass: by.is_some() && failing.is_empty(),
         detail: match by {
             Some(c) => {
@@ -112,7 +112,7 @@ pub fn all(
         (run_s - STARTUP_S).max(0.0) / TICK_S - (stalls.len() as u64 * stall_len as u64) as f64;
     let covered = ticks as f64 >= 0.97 * expected;
     checks.push(Check {
-        name: "alter to the end",
+        kind: SoakCheckKind::AlterToTheEnd,
         pass: rep.failure.is_none() && by_host && covered,
         detail: format!(
             "ended by {ended}, failure {}, {ticks} requests for about {expected:.0} ticks of the run",
@@ -125,7 +125,7 @@ pub fn all(
     let (mm, lim_mm) = (rep.max_step_mm, rep.step_limit_mm);
     let (deg, lim_deg) = (rep.max_step_deg, rep.step_limit_deg);
     checks.push(Check {
-        name: "per-tick limit",
+        kind: SoakCheckKind::PerTickLimit,
         pass: mm <= lim_mm * (1.0 + 1e-6) && deg <= lim_deg * (1.0 + 1e-6),
         detail: format!(
             "largest correction {mm:.3} mm / {deg:.3} deg, limit {lim_mm} mm / {lim_deg} deg"
@@ -140,7 +140,7 @@ pub fn all(
         |a: f64, g| if g.is_nan() { f64::INFINITY } else { a.max(g) },
     );
     checks.push(Check {
-        name: "poses back within 1 s",
+        kind: SoakCheckKind::PosesBackWithin1S,
         pass: worst <= 1.0,
         detail: format!("{} vision faults, slowest return {worst:.2} s", gaps.len()),
         value: serde_json::json!(gaps),
@@ -172,7 +172,7 @@ pub fn all(
         details.push(format!("{name} {first} -> {last} KiB"));
     }
     checks.push(Check {
-        name: "memory flat",
+        kind: SoakCheckKind::MemoryFlat,
         pass: grew.is_empty() && !details.iter().any(|d| d.ends_with(" samples")),
         detail: format!(
             "{}{}",
@@ -220,7 +220,7 @@ pub fn all(
         bad.push(format!("telemetry.csv has {rows} rows for {ticks} ticks"));
     }
     checks.push(Check {
-        name: "logs intact",
+        kind: SoakCheckKind::LogsIntact,
         pass: bad.is_empty() && logs > 0,
         detail: if bad.is_empty() {
             format!(
