@@ -22,6 +22,8 @@ fn settings() -> &'static SimSettings {
         SimSettings {
             profile: cfg.link.profile.clone(),
             sim,
+            // The host's limits, only watched (as valii-sim's main does).
+            watched: cfg.safety.clone(),
             seed: 7,
         }
     })

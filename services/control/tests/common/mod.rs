@@ -8,8 +8,15 @@
 //! seen from the real arm (which follows the replies the link accepted), with outages, outliers
 //! and bad frames. Every reply the loop wrote is kept, with the telemetry rows and counters.
 //!
+//! The fake can also keep the loop's thread off its core for a span ([`Setup::hog`]: a task
+//! of higher priority on its core): a wait that ends inside it ends at its end.
+//!
 //! The fake runs on the loop's thread and allocates nothing while it runs (everything is
-//! preallocated), so the allocation count is the loop's.
+//! preallocated), so the allocation count ([`Run::allocations`]) is the loop's. It is counted
+//! by `servo_alloc_count::allocations_in`, which sees allocations only through the
+//! [`Counting`] global allocator installed below: every test binary that includes this module
+//! gets real counts (and must not install a global allocator of its own); without `Counting`
+//! installed, `allocations_in` — and so `Run::allocations` — is always 0.
 #![allow(dead_code)]
 
 use std::cell::{Cell, RefCell};
@@ -35,7 +42,8 @@ use servo_messages::{
 };
 use servo_report::AlterEnd;
 
-/// Counts the allocations of the current thread (the loop runs on the test's own thread).
+/// Counts the allocations of the current thread (the loop runs on the test's own thread), for
+/// [`Run::allocations`]; installed here so that every binary using the harness counts.
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
@@ -103,6 +111,9 @@ pub struct Setup {
     pub other_before: Vec<u64>,
     /// The wire tick of the first request.
     pub first_tick: u16,
+    /// The loop's thread cannot run inside this span (virtual ns, end excluded): a wait that
+    /// ends inside it ends at its end; `None`: always runs.
+    pub hog: Option<(u64, u64)>,
 }
 
 impl Setup {
@@ -133,6 +144,7 @@ impl Setup {
             stop_at: None,
             other_before: Vec::new(),
             first_tick: 0,
+            hog: None,
         }
     }
 
@@ -212,6 +224,14 @@ impl Fake {
         FIRST + k * TICK
     }
 
+    /// When a thread asleep until `t` really runs: at the hog's end if `t` is inside it.
+    fn runs_at(&self, t: u64) -> u64 {
+        match self.setup.hog {
+            Some((a, b)) if t >= a && t < b => b,
+            _ => t,
+        }
+    }
+
     fn publish(&mut self, k: u64) {
         let Some(object) = &self.setup.object else {
             return;
@@ -260,7 +280,7 @@ impl AlterLink for Fake {
                 End::Code(code) => LinkInput::AlterEnded { code },
                 End::Lost => LinkInput::LinkLost,
                 End::Silent => {
-                    self.clock.set(now.max(deadline_ns));
+                    self.clock.set(self.runs_at(now.max(deadline_ns)));
                     LinkInput::Idle
                 }
             };
@@ -271,7 +291,9 @@ impl AlterLink for Fake {
             return LinkInput::Other;
         }
         let arrival = self.arrival(k);
-        let woke = now.max(arrival.min(deadline_ns));
+        // Asleep until the request or the deadline, whichever first; woken when the thread
+        // may run.
+        let woke = self.runs_at(now.max(arrival.min(deadline_ns)));
         self.clock.set(woke);
         if arrival > woke {
             return LinkInput::Idle;
@@ -369,6 +391,8 @@ pub struct Run {
     /// The replies the loop wrote (request index, wire tick, correction).
     pub replies: Vec<(u64, u16, WorldCorrection)>,
     pub counters: Arc<RtCounters>,
+    /// Allocations on the loop's thread while `RtLoop::run` ran; 0 in a test binary without
+    /// `servo_alloc_count::Counting` as its global allocator (this module installs it).
     pub allocations: u64,
     pub end_alters: u32,
     pub missed_told: u32,
