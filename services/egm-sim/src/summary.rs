@@ -93,3 +93,102 @@ impl SimSummary {
         servo_udp_sim::cli::read_summary(path)
     }
 }
+
+/// The part of the summary a run's report carries, field by field: the report reads the
+/// summary file with this type, so a field renamed here fails the test below rather than
+/// reading as a default.
+impl From<&SimSummary> for servo_report::EgmControllerSummary {
+    fn from(s: &SimSummary) -> Self {
+        Self {
+            cycle_ms: s.cycle_ms,
+            mode: s.mode.clone(),
+            comm_timeout_s: s.comm_timeout_s,
+            cycles: s.cycles,
+            on_time: s.on_time,
+            late: s.late,
+            no_reply: s.no_reply,
+            late_replies: s.late_replies,
+            max_consecutive_late: s.max_consecutive_late,
+            limited_cycles: s.limited_cycles,
+            converged_cycles: s.converged_cycles,
+            wrong_kind: s.wrong_kind,
+            late_causes: servo_report::EgmLateCauses {
+                reply_after_window: s.late_causes.reply_after_window,
+                no_reply_in_window: s.late_causes.no_reply_in_window,
+                simulator_sent_late: s.late_causes.simulator_sent_late,
+            },
+            stopped: s.run.stopped,
+            message: s.run.message.clone(),
+            reply_latency: s.run.timing.reply_latency,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn what_egm_sim_writes_reads_back_as_the_reports_summary() {
+        let p = |n: u64| servo_udp_sim::Percentiles {
+            count: n,
+            p50_us: 10.0 + n as f64,
+            p99_us: 20.0 + n as f64,
+            p999_us: 30.0 + n as f64,
+            max_us: 40.0 + n as f64,
+        };
+        let s = SimSummary {
+            cycle_ms: 4,
+            mode: "pose".into(),
+            frame: "base".into(),
+            comm_timeout_s: 1.0,
+            lp_filter_hz: 20.0,
+            pos_corr_gain: 1.0,
+            cycles: 1000,
+            on_time: 990,
+            late: 10,
+            no_reply: 3,
+            late_replies: 2,
+            unpaired: 1,
+            duplicate: 4,
+            wrong_kind: 5,
+            no_target: 6,
+            invalid: 7,
+            unsolicited: 8,
+            limited_cycles: 9,
+            converged_cycles: 11,
+            max_consecutive_late: 12,
+            late_causes: LateCauses {
+                reply_after_window: 13,
+                no_reply_in_window: 14,
+                simulator_sent_late: 15,
+            },
+            sent_late: 16,
+            run: servo_udp_sim::RunEnd {
+                stopped: true,
+                end: End::CommTimeout {
+                    silent_s: 1.0,
+                    cycle: 1000,
+                    seqno: 999,
+                },
+                message: "EGM stopped".into(),
+                timing: servo_udp_sim::LoopTiming {
+                    reply_latency: p(1),
+                    late_reply_latency: p(2),
+                    wake_latency: p(3),
+                    timer_overruns: 17,
+                    send_errors: 18,
+                },
+            },
+            first_seqno: 1,
+            last_seqno: 1000,
+            start_pose: [1.0; 7],
+            final_pose: [2.0; 7],
+            final_setpoint: [3.0; 7],
+        };
+        let json = serde_json::to_string(&s).expect("serialises");
+        let read: servo_report::EgmControllerSummary =
+            serde_json::from_str(&json).expect("the report's type reads it");
+        assert_eq!(read, servo_report::EgmControllerSummary::from(&s));
+    }
+}

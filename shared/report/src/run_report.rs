@@ -239,9 +239,10 @@ pub struct RunReport {
 }
 
 /// The simulated EGM controller's own count of a run: the part of `egm-sim`'s summary
-/// (`egm_sim::SimSummary`) a run's report carries. Its replies are timed on its own clock.
+/// (`egm_sim::SimSummary`, which converts into it) a run's report carries, and the type every
+/// reader of that summary reads it with: a field missing or renamed is an error, not a default
+/// (egm-sim's tests read what it writes through it). Its replies are timed on its own clock.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
 pub struct EgmControllerSummary {
     pub cycle_ms: u32,
     /// "pose" (position guidance) or "path-correction".
@@ -273,7 +274,6 @@ pub struct EgmControllerSummary {
 
 /// `egm_sim::LateCauses`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(default)]
 pub struct EgmLateCauses {
     pub reply_after_window: u64,
     pub no_reply_in_window: u64,
@@ -281,9 +281,10 @@ pub struct EgmLateCauses {
 }
 
 /// The simulated RSI controller's own count of a run: the part of `rsi-sim`'s summary
-/// (`rsi_sim::SimSummary`) a run's report carries. Its replies are timed on its own clock.
+/// (`rsi_sim::SimSummary`, which converts into it) a run's report carries, and the type every
+/// reader of that summary reads it with: a field missing or renamed is an error, not a default
+/// (rsi-sim's tests read what it writes through it). Its replies are timed on its own clock.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
 pub struct RsiControllerSummary {
     pub cycle_ms: u32,
     /// The ETHERNET object's Timeout: late cycles in a row that stop RSI.

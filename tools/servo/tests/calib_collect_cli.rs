@@ -8,7 +8,7 @@
 use std::{process::Command, time::Duration};
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use servo_messages::{ArmReadingV1, PoseSampleV1, PoseV1, RobotStateV1, ipc, PoseStatus};
+use servo_messages::{ArmReadingV1, PoseSampleV1, PoseStatus, PoseV1, RobotStateV1, ipc};
 use servo_rt::{PeriodicTimer, monotonic_ns};
 
 fn iso(t: [f64; 3], r: [f64; 3]) -> Isometry3<f64> {

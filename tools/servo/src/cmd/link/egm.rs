@@ -41,6 +41,7 @@ fn target_of(pos: &[f64; 3], q: &[f64; 4], c: &[f64; 6]) -> Option<PoseTarget> {
 
 impl UdpRobot for Egm {
     const SIM: &'static str = "egm-sim";
+    type Summary = servo_report::EgmControllerSummary;
     const LISTEN_KEY: &'static str = "link.egm.listen";
 
     fn listen(cfg: &SystemConfig) -> &str {
@@ -125,19 +126,19 @@ impl UdpRobot for Egm {
         }
     }
 
-    fn sim_summary(s: &serde_json::Value) {
+    fn sim_summary(s: &Self::Summary) {
         println!(
             "egm-sim: {} cycles, {} on time, {} late ({} replies after their window, {} cycles without any); reply p99 {} us on its clock",
-            s["cycles"],
-            s["on_time"],
-            s["late"],
-            s["late_causes"]["reply_after_window"],
-            s["late_causes"]["no_reply_in_window"],
-            s["reply_latency"]["p99_us"]
+            s.cycles,
+            s.on_time,
+            s.late,
+            s.late_causes.reply_after_window,
+            s.late_causes.no_reply_in_window,
+            s.reply_latency.p99_us
         );
     }
 
-    fn check(&self, sim: Option<&serde_json::Value>, failed: &mut Vec<String>) {
+    fn check(&self, sim: Option<&Self::Summary>, failed: &mut Vec<String>) {
         let c = self.host.host_counters();
         if c.not_running > 0 {
             failed.push(format!(
@@ -145,7 +146,7 @@ impl UdpRobot for Egm {
                 c.not_running
             ));
         }
-        if let Some(l) = sim.and_then(|s| s["late"].as_u64()).filter(|&l| l > 0) {
+        if let Some(l) = sim.map(|s| s.late).filter(|&l| l > 0) {
             failed.push(format!("{l} cycles egm-sim counted late"));
         }
     }

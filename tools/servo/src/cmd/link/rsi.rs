@@ -24,6 +24,7 @@ pub struct Rsi {
 
 impl UdpRobot for Rsi {
     const SIM: &'static str = "rsi-sim";
+    type Summary = servo_report::RsiControllerSummary;
     const LISTEN_KEY: &'static str = "link.rsi.listen";
 
     fn listen(cfg: &SystemConfig) -> &str {
@@ -97,7 +98,7 @@ impl UdpRobot for Rsi {
         }
     }
 
-    fn check(&self, _sim: Option<&serde_json::Value>, failed: &mut Vec<String>) {
+    fn check(&self, _sim: Option<&Self::Summary>, failed: &mut Vec<String>) {
         let late = self.host.host_counters().controller_late_since_start();
         if late > 0 {
             failed.push(format!("{late} cycles the controller counted late"));

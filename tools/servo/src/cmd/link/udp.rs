@@ -91,6 +91,8 @@ pub struct Counts {
 pub trait UdpRobot: Sized {
     /// The simulator's executable, `rsi-sim`, `egm-sim`.
     const SIM: &'static str;
+    /// Its summary (stdout, when read), as the run's report reads it.
+    type Summary: serde::de::DeserializeOwned;
     /// `[link.*] listen`'s key, e.g. `link.rsi.listen`.
     const LISTEN_KEY: &'static str;
 
@@ -110,9 +112,9 @@ pub trait UdpRobot: Sized {
     fn serve(&mut self, deadline_ns: u64) -> Served;
     fn counts(&self) -> Counts;
     /// Says what the simulator's summary (when read) tells.
-    fn sim_summary(_summary: &serde_json::Value) {}
+    fn sim_summary(_summary: &Self::Summary) {}
     /// The protocol's own failures of `--check`, with the simulator's summary when read.
-    fn check(&self, sim: Option<&serde_json::Value>, failed: &mut Vec<String>);
+    fn check(&self, sim: Option<&Self::Summary>, failed: &mut Vec<String>);
 }
 
 /// The simulator sending to us.
@@ -149,7 +151,7 @@ impl SimChild {
     }
 
     /// Stops it (SIGTERM), prints what it said, and returns its summary when read.
-    fn finish<R: UdpRobot>(mut self) -> Option<serde_json::Value> {
+    fn finish<R: UdpRobot>(mut self) -> Option<R::Summary> {
         // SAFETY: kill(2) on our own child, not yet reaped.
         unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
         let (mut out, mut err) = (String::new(), String::new());
@@ -163,7 +165,15 @@ impl SimChild {
         for l in err.lines() {
             println!("{l}");
         }
-        let summary = serde_json::from_str(&out).ok()?;
+        let summary = match serde_json::from_str(&out) {
+            Ok(s) => s,
+            Err(e) => {
+                if !out.is_empty() {
+                    println!("{}: its summary could not be read: {e}", R::SIM);
+                }
+                return None;
+            }
+        };
         R::sim_summary(&summary);
         Some(summary)
     }
