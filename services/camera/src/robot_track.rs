@@ -21,15 +21,6 @@ impl RobotTrack {
         self.last = Some(s);
     }
 
-    pub fn has_state(&self) -> bool {
-        self.last.is_some()
-    }
-
-    /// Time of the newest state.
-    pub fn last_time_ns(&self) -> Option<u64> {
-        self.last.map(|s| s.time_ns)
-    }
-
     /// The gripper pose `W_H_G` at `t_ns` (at most one tick after the newest state).
     pub fn pose_at(&self, t_ns: u64) -> Option<Transform> {
         let last = self.last?;

@@ -122,12 +122,6 @@ impl SafetyLimits {
         self.last = *c;
     }
 
-    /// Forget the accumulated totals (a new ALTER session).
-    pub fn reset_totals(&mut self) {
-        self.total_t = Vector3::zeros();
-        self.total_r = nalgebra::UnitQuaternion::identity();
-    }
-
     /// Bounds `c`, to be applied to the gripper at `w_h_g`, and accounts for it.
     pub fn limit(&mut self, c: &WorldCorrection, w_h_g: &Transform) -> (WorldCorrection, Limited) {
         let mut flags = Limited::default();

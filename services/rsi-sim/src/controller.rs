@@ -226,11 +226,6 @@ impl Controller {
         self.ipoc
     }
 
-    /// The step the rate limit allows per cycle.
-    pub fn tick_limit(&self) -> TickLimit {
-        self.tick
-    }
-
     /// Writes this cycle's `<Rob>` into `out`. `Ok(None)` once RSI has stopped.
     pub fn begin_cycle(&mut self, out: &mut [u8]) -> Result<Option<usize>, WriteError> {
         if self.stopped.is_some() {

@@ -122,12 +122,6 @@ impl Tracker {
         self.reset();
     }
 
-    /// Uses another estimator from the next frame on.
-    pub fn set_estimator(&mut self, kind: EstimatorKind) {
-        self.cfg.estimator = kind;
-        self.estimator = estimate::make(kind, self.cfg.heuring_murray_iterations);
-    }
-
     /// Uses a custom estimator (for comparisons such as the linear Tsai solution).
     pub fn set_estimator_boxed(&mut self, estimator: Box<dyn PoseEstimator>) {
         self.cfg.estimator = estimator.kind();
@@ -137,11 +131,6 @@ impl Tracker {
     /// Changes the reprojection RMS limit (pixels; `vision.max_reprojection_rms_px`).
     pub fn set_max_rms_px(&mut self, limit: f64) {
         self.max_rms_px = limit;
-    }
-
-    /// Replaces the extraction settings.
-    pub fn set_extract_params(&mut self, p: ExtractParams) {
-        self.extractor = Extractor::new(p);
     }
 
     /// Forgets the previous frame: the next frame is searched in full.

@@ -43,9 +43,4 @@ impl SampleSink {
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
     }
-
-    /// Free slots in the ring now.
-    pub fn free_slots(&self) -> usize {
-        self.producer.slots()
-    }
 }

@@ -182,12 +182,6 @@ impl Ddcmp {
         self.core.start(now, sink)
     }
 
-    /// Halts the link (no message is sent).
-    pub fn halt(&mut self) {
-        self.core.reset_numbers();
-        self.core.state = LinkState::Halted;
-    }
-
     /// Sends one data message (1..=512 bytes), acknowledging what was received so far.
     pub fn send_data(
         &mut self,

@@ -19,7 +19,8 @@ use crate::host::{DriverCounters, DriverState, Event, HostLink};
 
 /// The host end of the ALTER link on a serial port.
 pub struct HostDriver {
-    port: serialport::TTYPort,
+    /// Owns the open port: `fd` is its descriptor, read and written directly.
+    _port: serialport::TTYPort,
     fd: i32,
     link: HostLink,
     rx: [u8; 1024],
@@ -78,7 +79,7 @@ impl HostDriver {
         // SAFETY: valid descriptor.
         unsafe { libc::tcflush(fd, libc::TCIOFLUSH) };
         let mut d = Self {
-            port,
+            _port: port,
             fd,
             link: HostLink::new(profile),
             rx: [0u8; 1024],
@@ -106,11 +107,6 @@ impl HostDriver {
     /// Chunks the capture lost to a full ring.
     pub fn tap_dropped(&self) -> u64 {
         self.tap.as_ref().map_or(0, |t| t.dropped)
-    }
-
-    /// The port's name, as opened.
-    pub fn port_name(&self) -> Option<String> {
-        serialport::SerialPort::name(&self.port)
     }
 
     fn flush(&mut self) -> Result<(), LinkError> {

@@ -78,19 +78,6 @@ impl CameraModel {
         })
     }
 
-    /// The configuration form of this camera.
-    pub fn to_spec(&self) -> IntrinsicsSpec {
-        IntrinsicsSpec {
-            width: self.width,
-            height: self.height,
-            fx: self.fx,
-            fy: self.fy,
-            cx: self.cx,
-            cy: self.cy,
-            distortion: self.distortion,
-        }
-    }
-
     /// True when all distortion coefficients are zero.
     pub fn is_distortion_free(&self) -> bool {
         self.distortion.iter().all(|d| *d == 0.0)

@@ -7,6 +7,12 @@
 
 use serde::{Deserialize, Serialize};
 
+mod port;
+mod robot;
+
+pub use port::Port;
+pub use robot::Robot;
+
 use crate::{
     Issue, Validate,
     pose::PoseSpec,
@@ -187,84 +193,6 @@ impl Validate for AlterProfile {
             positive_f64(issues, &format!("{key}.{name}"), v, "");
         }
         self.tool.validate(&format!("{key}.tool"), issues);
-    }
-}
-
-/// The controller on the other end of the correction stream.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Robot {
-    /// Unimation VAL II, ALTER over RS-232 (`link.port`, `[link.profile]`), 28 ms tick.
-    #[default]
-    Valii,
-    /// KUKA RSI: XML over UDP (`[link.rsi]`), a 4 or 12 ms tick.
-    KukaRsi,
-    /// ABB EGM: protobuf over UDP (`[link.egm]`), position guidance at a 4 ms tick.
-    AbbEgm,
-}
-
-/// What differs per robot and is known from its name alone; what needs its section is on
-/// [`LinkSection`] (the tick, the silence limit). The supervisor's `backend` module adds the
-/// simulator's arguments and summary.
-impl Robot {
-    /// Every robot, in the order the docs list them.
-    pub const ALL: [Robot; 3] = [Robot::Valii, Robot::KukaRsi, Robot::AbbEgm];
-
-    /// The name as written in the configuration and on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            Robot::Valii => "valii",
-            Robot::KukaRsi => "kuka-rsi",
-            Robot::AbbEgm => "abb-egm",
-        }
-    }
-
-    /// The robot from its configuration name.
-    pub fn from_name(name: &str) -> Option<Robot> {
-        Robot::ALL.into_iter().find(|r| r.name() == name)
-    }
-
-    /// The protocol's short name: control's announcement (`rsi udp ADDR:PORT`), the `servo
-    /// link` flag.
-    pub fn protocol(self) -> &'static str {
-        match self {
-            Robot::Valii => "alter",
-            Robot::KukaRsi => "rsi",
-            Robot::AbbEgm => "egm",
-        }
-    }
-
-    /// In the operator's words: "the VAL II", "the KUKA controller (RSI)".
-    pub fn controller(self) -> &'static str {
-        match self {
-            Robot::Valii => "the VAL II",
-            Robot::KukaRsi => "the KUKA controller (RSI)",
-            Robot::AbbEgm => "the ABB controller (EGM)",
-        }
-    }
-
-    /// Its name in a log line: "VAL II", "KUKA RSI", "ABB EGM".
-    pub fn label(self) -> &'static str {
-        match self {
-            Robot::Valii => "VAL II",
-            Robot::KukaRsi => "KUKA RSI",
-            Robot::AbbEgm => "ABB EGM",
-        }
-    }
-
-    /// Its simulator's binary (also the simulator's process and log name).
-    pub fn simulator(self) -> &'static str {
-        match self {
-            Robot::Valii => "valii-sim",
-            Robot::KukaRsi => "rsi-sim",
-            Robot::AbbEgm => "egm-sim",
-        }
-    }
-
-    /// Corrections go over UDP (the host listens, the controller sends first), not a serial
-    /// port.
-    pub fn is_udp(self) -> bool {
-        self != Robot::Valii
     }
 }
 
@@ -565,65 +493,6 @@ impl Validate for EgmSection {
         ] {
             positive_f64(issues, &format!("{key}.{name}"), v, unit);
         }
-    }
-}
-
-/// `link.port`: where the controller is.
-#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(try_from = "String", into = "String")]
-pub enum Port {
-    /// `"sim"`: the robot's simulator, started by the supervisor.
-    #[default]
-    Simulator,
-    /// A serial device, the VAL II's line (`/dev/ttyUSB0`, `/dev/serial/by-id/...`).
-    Serial(std::path::PathBuf),
-    /// `"udp"`: a real KUKA RSI or ABB EGM controller, sending to the host's `listen` address.
-    Udp,
-}
-
-impl Port {
-    /// A real controller (not the simulator).
-    pub fn is_real(&self) -> bool {
-        *self != Port::Simulator
-    }
-
-    /// The serial device, when the port is one.
-    pub fn serial(&self) -> Option<&std::path::Path> {
-        match self {
-            Port::Serial(p) => Some(p),
-            _ => None,
-        }
-    }
-}
-
-impl std::fmt::Display for Port {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Port::Simulator => f.write_str("sim"),
-            Port::Serial(p) => write!(f, "{}", p.display()),
-            Port::Udp => f.write_str("udp"),
-        }
-    }
-}
-
-impl TryFrom<String> for Port {
-    type Error = String;
-
-    fn try_from(s: String) -> Result<Self, Self::Error> {
-        match s.as_str() {
-            "" => {
-                Err("expected \"sim\", a serial device path or \"udp\", got an empty string".into())
-            }
-            "sim" => Ok(Port::Simulator),
-            "udp" => Ok(Port::Udp),
-            _ => Ok(Port::Serial(s.into())),
-        }
-    }
-}
-
-impl From<Port> for String {
-    fn from(p: Port) -> String {
-        p.to_string()
     }
 }
 
