@@ -2,7 +2,8 @@
 //! per process of the cell), `tools/` (the operator's applications). A crate depends only on its
 //! own floor or the floors below (services not even on each other), `servo-rt` on nothing of
 //! ours, and inside a crate no module reaches, through `crate::` or `super::` paths, a module that
-//! reaches back to it (no circle). docs/ARCHITECTURE.md ("Crates") describes the same floors.
+//! reaches back to it (no circle); no source file outside the tests over 700 lines, no command
+//! file of `servo` over 400. docs/ARCHITECTURE.md ("Crates") describes the same floors.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -347,4 +348,80 @@ fn no_two_modules_of_a_crate_reach_each_other() {
         "modules in a circle:\n{}",
         circles.join("\n")
     );
+}
+
+/// The tracked source files, as paths relative to the top (every file under the top when the
+/// copy has no git metadata).
+fn sources() -> Vec<PathBuf> {
+    let top = top();
+    let listed = Command::new("git")
+        .arg("-C")
+        .arg(&top)
+        .args(["ls-files", "-z", "*.rs"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success() && !o.stdout.is_empty());
+    match listed {
+        Some(o) => o
+            .stdout
+            .split(|b| *b == 0)
+            .filter(|p| !p.is_empty())
+            .map(|p| PathBuf::from(String::from_utf8_lossy(p).as_ref()))
+            .filter(|p| top.join(p).is_file())
+            .collect(),
+        None => {
+            let mut all = Vec::new();
+            for floor in ["shared", "services", "tools"] {
+                rust_files(&top.join(floor), &mut all);
+            }
+            all.into_iter()
+                .filter_map(|p| p.strip_prefix(&top).ok().map(Path::to_path_buf))
+                .collect()
+        }
+    }
+}
+
+/// Test code: `tests/` folders, `tests.rs` and `*_tests.rs` modules, benches, fuzz targets.
+fn is_test_code(p: &Path) -> bool {
+    let s = p.to_string_lossy();
+    s.starts_with("tests/")
+        || s.starts_with("benches/")
+        || s.starts_with("fuzz/")
+        || s.contains("/tests/")
+        || s.contains("/benches/")
+        || s.ends_with("/tests.rs")
+        || s.ends_with("_tests.rs")
+}
+
+fn lines_of(p: &Path) -> usize {
+    std::fs::read_to_string(top().join(p))
+        .expect("a readable source file")
+        .lines()
+        .count()
+}
+
+#[test]
+fn no_source_file_is_over_700_lines() {
+    let files = sources();
+    assert!(files.len() > 100, "found only {} sources", files.len());
+    let long: Vec<String> = files
+        .iter()
+        .filter(|p| !is_test_code(p))
+        .map(|p| (p, lines_of(p)))
+        .filter(|(_, n)| *n > 700)
+        .map(|(p, n)| format!("{} ({n} lines)", p.display()))
+        .collect();
+    assert!(long.is_empty(), "over 700 lines:\n{}", long.join("\n"));
+}
+
+#[test]
+fn no_command_file_is_over_400_lines() {
+    let long: Vec<String> = sources()
+        .iter()
+        .filter(|p| p.starts_with("tools/servo/src/cmd") && !is_test_code(p))
+        .map(|p| (p, lines_of(p)))
+        .filter(|(_, n)| *n > 400)
+        .map(|(p, n)| format!("{} ({n} lines)", p.display()))
+        .collect();
+    assert!(long.is_empty(), "over 400 lines:\n{}", long.join("\n"));
 }

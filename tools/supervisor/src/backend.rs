@@ -12,7 +12,7 @@ use servo_config::{
     SystemConfig,
     link::{EgmFrame, EgmMode, Robot, RsiFrame},
 };
-use servo_report::RunReport;
+use servo_report::{EgmControllerSummary, RsiControllerSummary, RunReport};
 
 use crate::{plan::SimFaults, procs::Proc};
 
@@ -147,6 +147,19 @@ fn fifo_args(cfg: &SystemConfig) -> Vec<String> {
         .unwrap_or_default()
 }
 
+/// `how` a simulator exited, with the message of its summary `file` in `out` when it wrote one.
+fn with_reason<S: serde::de::DeserializeOwned>(
+    out: &Path,
+    file: &str,
+    how: String,
+    message: impl Fn(&S) -> &str,
+) -> String {
+    match servo_report::read_json::<S>(&out.join(file)) {
+        Ok(s) => format!("{how}: {}", message(&s)),
+        Err(_) => how,
+    }
+}
+
 /// KUKA RSI, simulated by rsi-sim over UDP loopback.
 struct KukaRsi;
 
@@ -199,11 +212,12 @@ impl RobotBackend for KukaRsi {
 
     /// Its summary says why (RSI stopped: the late cycles in a row and the Timeout).
     fn simulator_exit(&self, out: &Path, how: String) -> String {
-        servo_report::read_json::<servo_report::RsiControllerSummary>(
-            &out.join(RSI_SIM_SUMMARY_FILE),
+        with_reason(
+            out,
+            RSI_SIM_SUMMARY_FILE,
+            how,
+            |s: &RsiControllerSummary| &s.message,
         )
-        .map(|s| format!("{how}: {}", s.message))
-        .unwrap_or(how)
     }
 
     fn take_summary(&self, out: &Path, report: &mut RunReport) {
@@ -272,11 +286,12 @@ impl RobotBackend for AbbEgm {
 
     /// Its summary says why (EGM stopped: the comm timeout).
     fn simulator_exit(&self, out: &Path, how: String) -> String {
-        servo_report::read_json::<servo_report::EgmControllerSummary>(
-            &out.join(EGM_SIM_SUMMARY_FILE),
+        with_reason(
+            out,
+            EGM_SIM_SUMMARY_FILE,
+            how,
+            |s: &EgmControllerSummary| &s.message,
         )
-        .map(|s| format!("{how}: {}", s.message))
-        .unwrap_or(how)
     }
 
     fn take_summary(&self, out: &Path, report: &mut RunReport) {
