@@ -103,12 +103,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let mut faulty_frames = 0u64;
     // With `on_refused = "stop"` a refusal is an error here; with "degrade" it is reported.
     let report = cfg.processes.camera.rt_setup().apply()?;
-    if !report.complete() {
-        eprintln!(
-            "servo-camera: real-time setup incomplete: {}",
-            report.summary()
-        );
-    }
+    report.note_if_incomplete("servo-camera");
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(sig, Arc::clone(&stop))

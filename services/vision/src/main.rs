@@ -79,12 +79,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let cfg = SystemConfig::load(args.config.as_deref())?;
     // With `on_refused = "stop"` a refusal is an error here; with "degrade" it is reported.
     let report = cfg.processes.vision.rt_setup().apply()?;
-    if !report.complete() {
-        eprintln!(
-            "servo-vision: real-time setup incomplete: {}",
-            report.summary()
-        );
-    }
+    report.note_if_incomplete("servo-vision");
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(sig, Arc::clone(&stop))

@@ -53,6 +53,13 @@ impl RtReport {
         self.refusals.is_empty()
     }
 
+    /// Says on stderr, as process `who`, what did not take effect, when anything did not.
+    pub fn note_if_incomplete(&self, who: &str) {
+        if !self.complete() {
+            eprintln!("{who}: real-time setup incomplete: {}", self.summary());
+        }
+    }
+
     /// One line for the log: `mlocked=yes fifo=no cpu=1 (refused: ...)`.
     pub fn summary(&self) -> String {
         let yn = |b: bool| if b { "yes" } else { "no" };

@@ -311,6 +311,14 @@ struct PeriodLog {
     logger: servo_latency::Logger,
 }
 
+/// Ends a [`PeriodLog`]'s logger: the period's and the deviation's summaries, in that order.
+fn finish_periods(logger: servo_latency::Logger) -> anyhow::Result<(MetricSummary, MetricSummary)> {
+    let mut metrics = logger.finish()?.metrics.into_iter();
+    let period = metrics.next().context("period metric")?;
+    let deviation = metrics.next().context("deviation metric")?;
+    Ok((period, deviation))
+}
+
 fn period_log(args: &JitterArgs, comment: String) -> anyhow::Result<PeriodLog> {
     let mut builder = LatencyLogBuilder::new()
         .interval(Duration::from_secs(1))

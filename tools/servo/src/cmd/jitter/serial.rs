@@ -177,10 +177,7 @@ pub fn listen(
     }
     let _ = servo_rt::set_normal();
     let c = decoder.counters();
-    let summary = logger.finish()?;
-    let mut metrics = summary.metrics.into_iter();
-    let period_s = metrics.next().context("period metric")?;
-    let deviation_s = metrics.next().context("deviation metric")?;
+    let (period_s, deviation_s) = super::finish_periods(logger)?;
     if requests > 0 && other_periods > 0 {
         eprintln!(
             "servo jitter: {other_periods} periods between control messages were recorded before the first request"

@@ -147,10 +147,7 @@ pub fn run(addr: &str, args: &JitterArgs, cfg: &SystemConfig) -> anyhow::Result<
     }
     let _ = servo_rt::set_normal();
     let late = host.controller_late();
-    let summary = logger.finish()?;
-    let mut metrics = summary.metrics.into_iter();
-    let p = metrics.next().context("period metric")?;
-    let d = metrics.next().context("deviation metric")?;
+    let (p, d) = super::finish_periods(logger)?;
     let us = |ns: f64| (ns / 1000.0 * 1000.0).round() / 1000.0;
     if args.json {
         let v = serde_json::json!({
