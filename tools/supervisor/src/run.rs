@@ -445,8 +445,13 @@ pub fn run(
     if let Some(live) = &options.live {
         live.end(ended);
     }
+    // The run is over here. What the camera sees while the processes stop is not tracking: RSI's
+    // and EGM's simulators stop first and the arm with them, while the object goes on moving
+    // (a 12 s EGM demo once counted 0.46 s of it, 22 mm).
+    let ended_s = servo_rt::monotonic_ns().saturating_sub(epoch_ns) as f64 * 1e-9;
     turn.sup.stop();
     turn.monitor.drain();
+    turn.monitor.seen.errors.retain(|e| e.t_s <= ended_s);
     Ok(Run {
         out,
         scenario,
