@@ -138,13 +138,21 @@ fn udp_args(cfg_arg: &str) -> Vec<String> {
     ]
 }
 
-/// `--fifo PRIORITY` when `processes.simulator.priority` is set.
-fn fifo_args(cfg: &SystemConfig) -> Vec<String> {
-    cfg.processes
-        .simulator
-        .priority
-        .map(|p| vec!["--fifo".into(), p.to_string()])
-        .unwrap_or_default()
+/// The arguments both UDP simulators take last: the controller's speed limits (mm/s, deg/s),
+/// where the summary goes, and `--fifo PRIORITY` when `processes.simulator.priority` is set.
+fn udp_tail_args(cfg: &SystemConfig, (mm_s, deg_s): (f64, f64), summary: &Path) -> Vec<String> {
+    let mut args = vec![
+        "--max-mm-per-s".into(),
+        mm_s.to_string(),
+        "--max-deg-per-s".into(),
+        deg_s.to_string(),
+        "--summary".into(),
+        summary.display().to_string(),
+    ];
+    if let Some(p) = cfg.processes.simulator.priority {
+        args.extend(["--fifo".into(), p.to_string()]);
+    }
+    args
 }
 
 /// `how` a simulator exited, with the message of its summary `file` in `out` when it wrote one.
@@ -199,14 +207,12 @@ impl RobotBackend for KukaRsi {
             r.sen_type.clone(),
             "--ipoc-step".into(),
             r.ipoc_step().to_string(),
-            "--max-mm-per-s".into(),
-            r.max_mm_per_s.to_string(),
-            "--max-deg-per-s".into(),
-            r.max_deg_per_s.to_string(),
-            "--summary".into(),
-            out.join(RSI_SIM_SUMMARY_FILE).display().to_string(),
         ]);
-        args.extend(fifo_args(cfg));
+        args.extend(udp_tail_args(
+            cfg,
+            (r.max_mm_per_s, r.max_deg_per_s),
+            &out.join(RSI_SIM_SUMMARY_FILE),
+        ));
         args
     }
 
@@ -264,12 +270,6 @@ impl RobotBackend for AbbEgm {
             e.convergence_mm.to_string(),
             "--convergence-deg".into(),
             e.convergence_deg.to_string(),
-            "--max-mm-per-s".into(),
-            e.max_mm_per_s.to_string(),
-            "--max-deg-per-s".into(),
-            e.max_deg_per_s.to_string(),
-            "--summary".into(),
-            out.join(EGM_SIM_SUMMARY_FILE).display().to_string(),
         ]);
         if e.mode == EgmMode::PathCorrection {
             let [x, y, z] = e.path_move_mm;
@@ -280,7 +280,11 @@ impl RobotBackend for AbbEgm {
                 e.path_duration_s.to_string(),
             ]);
         }
-        args.extend(fifo_args(cfg));
+        args.extend(udp_tail_args(
+            cfg,
+            (e.max_mm_per_s, e.max_deg_per_s),
+            &out.join(EGM_SIM_SUMMARY_FILE),
+        ));
         args
     }
 
